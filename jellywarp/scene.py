@@ -1,0 +1,256 @@
+"""Scenes: TOML files read with tomllib into frozen dataclasses, checked before any work is done.
+
+Every key has a type, a default and an allowed range or set of names (the ``check`` of its
+field). An unknown key, a wrong type or an out-of-range value raises :class:`SceneError`, whose
+message names the key, the value and what is allowed; the CLI turns it into exit status 2.
+"""
+
+import dataclasses
+import json
+import math
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class SceneError(ValueError):
+    """A scene that cannot be run; the message says which key and what is allowed."""
+
+
+def _key(default, doc, *, lo=None, hi=None, lo_open=False, choices=None):
+    """A scene key: default, one-line doc, allowed range [lo, hi] ((lo, hi] if lo_open) or names."""
+    return field(default=default, metadata=dict(doc=doc, lo=lo, hi=hi, lo_open=lo_open,
+                                                choices=choices))
+
+
+@dataclass(frozen=True)
+class Domain:
+    size: tuple[float, float] = _key((1.0, 1.0), "box size [m]", lo=0.0, lo_open=True)
+    origin: tuple[float, float] = _key((0.0, 0.0), "lower-left corner of the box [m]")
+    resolution: tuple[int, int] = _key((50, 50), "nodes along x and y", lo=4, hi=4096)
+    periodic: tuple[bool, bool] = _key((False, False), "periodic along x, along y")
+    left_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the left wall [m/s]")
+    right_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the right wall [m/s]")
+    bottom_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the bottom wall [m/s]")
+    top_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the top wall [m/s]")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    density: float = _key(1000.0, "density rho [kg/m^3]", lo=0.0, lo_open=True)
+    viscosity: float = _key(1.0e-6, "kinematic viscosity nu [m^2/s]", lo=0.0)
+    body_force: tuple[float, float] = _key((0.0, 0.0), "body force per unit mass [m/s^2]")
+
+
+@dataclass(frozen=True)
+class Initial:
+    velocity: str = _key("rest", "initial velocity field", choices=("rest", "taylor_green"))
+    amplitude: float = _key(1.0, "velocity amplitude of the initial field [m/s]", lo=0.0)
+
+
+@dataclass(frozen=True)
+class Method:
+    remap: str = _key("mls2", "Eulerian remap: mls2 (quadratic moving least squares) or "
+                      "shepard (the paper's)", choices=("mls2", "shepard"))
+    laplacian_lambda: str = _key("lattice", "lambda of eq. 5: lattice (sum w r^2 / sum w) or "
+                                 "continuum (the paper's 31/140 r_e^2)",
+                                 choices=("lattice", "continuum"))
+    effective_radius: float = _key(2.1, "base effective radius r_e [node spacings]",
+                                   lo=1.2, hi=5.0)
+    remap_radius: float = _key(2.1, "radius of the remap weights [node spacings]", lo=1.2, hi=5.0)
+    max_radius_ratio: float = _key(1.5, "largest r_e over the base r_e when a node has few "
+                                   "neighbours", lo=1.0, hi=3.0)
+
+
+@dataclass(frozen=True)
+class Solver:
+    name: str = _key("umfpack", "pressure solver backend", choices=("umfpack",))
+
+
+@dataclass(frozen=True)
+class Time:
+    end: float = _key(1.0, "simulated time [s]", lo=0.0, lo_open=True)
+    dt: float = _key(0.0, "fixed time step [s]; 0 chooses it from cfl and viscous_number", lo=0.0)
+    cfl: float = _key(0.5, "CFL number for the automatic time step", lo=0.0, hi=1.0, lo_open=True)
+    viscous_number: float = _key(0.2, "nu dt / h^2 for the automatic time step", lo=0.0,
+                                 hi=0.5, lo_open=True)
+    max_cfl: float = _key(1.0, "a step whose CFL number exceeds this stops the run", lo=0.0,
+                          lo_open=True)
+    velocity_scale: float = _key(0.0, "velocity for the automatic time step [m/s]; 0 takes the "
+                                 "largest of the initial field, the walls and the Poiseuille "
+                                 "centre velocity", lo=0.0)
+
+
+@dataclass(frozen=True)
+class Output:
+    frame_interval: float = _key(0.1, "simulated time between frames written [s]", lo=0.0,
+                                 lo_open=True)
+
+
+@dataclass(frozen=True)
+class Validation:
+    reference: str = _key("none", "reference solution for reports and tests",
+                          choices=("none", "still_water", "taylor_green", "poiseuille", "ghia"))
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str = _key("scene", "a name for the run")
+    domain: Domain = field(default_factory=Domain)
+    fluid: Fluid = field(default_factory=Fluid)
+    initial: Initial = field(default_factory=Initial)
+    method: Method = field(default_factory=Method)
+    solver: Solver = field(default_factory=Solver)
+    time: Time = field(default_factory=Time)
+    output: Output = field(default_factory=Output)
+    validation: Validation = field(default_factory=Validation)
+
+
+def _check_value(name: str, value, typ, meta):
+    """Convert and check one value against its annotated type and allowed range."""
+    origin = typing.get_origin(typ)
+    if origin is tuple:
+        args = typing.get_args(typ)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise SceneError(f"{name} = {_show(value)}: expected a list of {len(args)} "
+                             f"{args[0].__name__} values")
+        return tuple(_check_value(f"{name}[{k}]", v, a, meta) for k, (v, a) in
+                     enumerate(zip(value, args)))
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{name} = {_show(value)}: expected true or false")
+        return value
+    if typ is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{name} = {_show(value)}: expected a string")
+        if meta.get("choices") and value not in meta["choices"]:
+            raise SceneError(f"{name} = {_show(value)}: allowed values are "
+                             + ", ".join(meta["choices"]))
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+            typ is int and not isinstance(value, int)):
+        raise SceneError(f"{name} = {_show(value)}: expected {'an integer' if typ is int else 'a number'}")
+    value = typ(value)
+    if typ is float and not math.isfinite(value):
+        raise SceneError(f"{name} = {_show(value)}: expected a finite number")
+    lo, hi, lo_open = meta.get("lo"), meta.get("hi"), meta.get("lo_open")
+    if (lo is not None and (value < lo or (lo_open and value == lo))) or (
+            hi is not None and value > hi):
+        low = "" if lo is None else f"{'>' if lo_open else '>='} {lo}"
+        high = "" if hi is None else f"<= {hi}"
+        raise SceneError(f"{name} = {_show(value)}: allowed range is "
+                         + " and ".join(s for s in (low, high) if s))
+    return value
+
+
+def _show(value) -> str:
+    return json.dumps(value) if isinstance(value, (str, bool)) else repr(value)
+
+
+def _build(cls, data: dict, prefix: str):
+    if not isinstance(data, dict):
+        raise SceneError(f"[{prefix}] must be a table, got {_show(data)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"[{prefix}]" if prefix else "the top level"
+        raise SceneError(f"unknown key {prefix + '.' if prefix else ''}{unknown[0]} in {where}; "
+                         f"allowed keys: {', '.join(fields)}")
+    kwargs = {}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else key
+        typ = hints[key]
+        if dataclasses.is_dataclass(typ):
+            kwargs[key] = _build(typ, value, name)
+        else:
+            kwargs[key] = _check_value(name, value, typ, fields[key].metadata)
+    return cls(**kwargs)
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """``section.key=value`` -> (["section", "key"], value); value is TOML, else a bare string."""
+    if "=" not in text:
+        raise SceneError(f"--set {text}: expected section.key=value")
+    path, raw = text.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return path.strip().split("."), value
+
+
+def load_scene(path, overrides: typing.Sequence[str] = ()) -> Scene:
+    """Read, override and check a scene file."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file {path} not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError(f"{path}: not valid TOML ({err})") from None
+    for text in overrides:
+        keys, value = parse_override(text)
+        table = data
+        for k in keys[:-1]:
+            table = table.setdefault(k, {})
+            if not isinstance(table, dict):
+                raise SceneError(f"--set {text}: {k} is not a section")
+        table[keys[-1]] = value
+    return check_scene(data)
+
+
+def check_scene(data: dict) -> Scene:
+    """Build a Scene from a dict, then check what needs several keys at once."""
+    scene = _build(Scene, data, "")
+    d = scene.domain
+    if scene.initial.velocity == "taylor_green" and not all(d.periodic):
+        raise SceneError('initial.velocity = "taylor_green" needs domain.periodic = [true, true]')
+    for axis, sides in ((0, ("left", "right")), (1, ("bottom", "top"))):
+        moving = [s for s in sides if any(getattr(d, f"{s}_velocity"))]
+        if d.periodic[axis] and moving:
+            raise SceneError(f"domain.{moving[0]}_velocity is set but that side is periodic")
+    for axis, sides in ((0, ("left", "right")), (1, ("bottom", "top"))):
+        for s in sides:
+            if getattr(d, f"{s}_velocity")[axis] != 0.0:
+                raise SceneError(f"domain.{s}_velocity = {list(getattr(d, f'{s}_velocity'))}: "
+                                 "a wall may move only along itself")
+    return scene
+
+
+def scene_to_toml(scene: Scene) -> str:
+    """The resolved scene as TOML text (every key, defaults included); loads back equal."""
+    lines = [f"name = {_toml_value(scene.name)}"]
+    for f in dataclasses.fields(scene):
+        value = getattr(scene, f.name)
+        if not dataclasses.is_dataclass(value):
+            continue
+        lines.append(f"\n[{f.name}]")
+        for sub in dataclasses.fields(value):
+            lines.append(f"{sub.name} = {_toml_value(getattr(value, sub.name))}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (tuple, list)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return json.dumps(v)
+    return repr(v)
+
+
+def describe_keys() -> str:
+    """Markdown table of every scene key, its default and its meaning (for the README)."""
+    rows = ["| key | default | meaning |", "| --- | --- | --- |"]
+    for f in dataclasses.fields(Scene):
+        section = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+        if section is None:
+            rows.append(f"| `{f.name}` | `{_toml_value(f.default)}` | {f.metadata['doc']} |")
+            continue
+        for sub in dataclasses.fields(section):
+            rows.append(f"| `{f.name}.{sub.name}` | `{_toml_value(sub.default)}` | "
+                        f"{sub.metadata['doc']} |")
+    return "\n".join(rows)
