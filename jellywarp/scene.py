@@ -216,6 +216,12 @@ def check_scene(data: dict) -> Scene:
             if getattr(d, f"{s}_velocity")[axis] != 0.0:
                 raise SceneError(f"domain.{s}_velocity = {list(getattr(d, f'{s}_velocity'))}: "
                                  "a wall may move only along itself")
+    for axis, name in ((0, "x"), (1, "y")):
+        if scene.fluid.body_force[axis] != 0.0 and not d.periodic[axis]:
+            raise SceneError(f"fluid.body_force = {list(scene.fluid.body_force)}: a force along "
+                             f"{name} needs domain.periodic along {name} (walls normal to a body "
+                             "force would need a hydrostatic pressure condition, not modelled; "
+                             "in a closed box it only adds a hydrostatic pressure)")
     return scene
 
 

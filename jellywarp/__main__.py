@@ -1,0 +1,5 @@
+import sys
+
+from jellywarp.cli import main
+
+sys.exit(main())

@@ -1,0 +1,121 @@
+"""Command line: ``jellywarp run | report convergence | benchmark`` (also ``python -m jellywarp``).
+
+Exit status: 0 done; 1 the simulation stopped (NaN, CFL past its limit; the file written so far
+stays readable); 2 a bad scene or bad arguments (nothing written); 3 a missing dependency.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from jellywarp.scene import SceneError
+
+
+def _device(name: str) -> str:
+    if name != "cpu" and not name.startswith("cuda"):
+        raise argparse.ArgumentTypeError(f"--device {name}: expected cpu or cuda[:N]")
+    return name
+
+
+def _scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument("--device", type=_device, default="cpu", help="cpu or cuda:0 (default cpu)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, e.g. --set domain.resolution=[64,64]")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="jellywarp", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scene and write DIR/run.h5")
+    _scene_args(run)
+    run.add_argument("--out", type=Path, default=None, help="output folder (default runs/NAME)")
+    run.add_argument("--seed", type=int, default=0, help="random seed (stored in the output)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    report = sub.add_parser("report", help="reports that run a scene many times")
+    rsub = report.add_subparsers(dest="report", required=True)
+    conv = rsub.add_parser("convergence", help="error against wall time at several resolutions, "
+                           "for each remap and lambda")
+    _scene_args(conv)
+    conv.add_argument("--resolutions", default="32,64,100",
+                      help="comma-separated node counts along the longer side (default 32,64,100)")
+    conv.add_argument("--settings", default="all",
+                      help="'all' or comma-separated remap/lambda pairs, e.g. mls2/lattice")
+    conv.add_argument("--out", type=Path, default=Path("runs/convergence"))
+
+    bench = sub.add_parser("benchmark", help="time per step split into neighbours, assembly, "
+                           "solve and the rest")
+    bench.add_argument("--scene", default=str(Path(__file__).resolve().parent.parent
+                                              / "scenes" / "cavity.toml"))
+    bench.add_argument("--device", type=_device, default="cpu")
+    bench.add_argument("--sizes", default="50,100,200")
+    bench.add_argument("--steps", type=int, default=50)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "report":
+            from jellywarp.reports import convergence_report
+            return convergence_report(args)
+        if args.command == "benchmark":
+            from jellywarp.reports import benchmark
+            return benchmark(args)
+    except SceneError as err:
+        print(f"jellywarp: error: {err}", file=sys.stderr)
+        return 2
+    except Exception as err:
+        from jellywarp.solvers import SolverUnavailable
+        if isinstance(err, SolverUnavailable):
+            print(f"jellywarp: error: {err}", file=sys.stderr)
+            return 3
+        raise
+    return 0
+
+
+def quiet_warp() -> None:
+    """No start-up banner or module-load lines (Warp 1.19 has config.quiet, 1.20 log_level)."""
+    import warp as wp
+    if hasattr(wp.config, "log_level"):
+        wp.config.log_level = wp.LOG_WARNING
+    else:
+        wp.config.quiet = True
+
+
+def check_device(name: str) -> None:
+    """Initialise Warp quietly and refuse a device this machine does not have."""
+    import warp as wp
+    quiet_warp()
+    wp.init()
+    if name.startswith("cuda") and name not in [str(d) for d in wp.get_cuda_devices()] + (
+            ["cuda"] if wp.is_cuda_available() else []):
+        raise SceneError(f"--device {name}: no such CUDA device here (Warp sees: "
+                         f"{', '.join(str(d) for d in wp.get_devices())})")
+
+
+def _run(args) -> int:
+    from jellywarp.scene import load_scene
+    scene = load_scene(args.scene, args.overrides)
+    check_device(args.device)
+    from jellywarp.run import run_scene
+    from jellywarp.validation import ModeAmplitude, measure
+    out = args.out if args.out is not None else Path("runs") / scene.name
+    tracker = ModeAmplitude(scene) if scene.validation.reference == "taylor_green" else None
+    summary, sim = run_scene(scene, out, device=args.device, seed=args.seed,
+                             progress=not args.quiet, on_step=tracker)
+    for line in summary.lines():
+        print(line)
+    if not summary.error and scene.validation.reference != "none":
+        found = measure(scene, sim, tracker)
+        print(f"against the {scene.validation.reference} reference: "
+              + ", ".join(f"{k} {v:.4g}" for k, v in found.items()))
+    return 1 if summary.error else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""run.h5: one HDF5 file per run (layout in README.md, "Output").
+
+The file is opened in SWMR mode after its datasets exist, and flushed after every frame, so a
+run killed part-way leaves a file that h5py opens, holding every frame written before.
+"""
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import warp as wp
+
+import jellywarp
+from jellywarp.scene import Scene, scene_to_toml
+
+STEP_FIELDS = ("time", "dt", "solver_residual", "kinetic_energy", "max_speed",
+               "max_divergence_before", "max_divergence")
+
+
+class RunWriter:
+    """Appends frames and per-step records to ``path``; use as a context manager."""
+
+    def __init__(self, path, scene: Scene, num_nodes: int, device: str, seed: int):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = h5py.File(self.path, "w", libver="latest")
+        self.file = f
+        f.attrs["scene"] = scene_to_toml(scene)
+        f.attrs["jellywarp_version"] = jellywarp.__version__
+        f.attrs["warp_version"] = wp.config.version
+        f.attrs["device"] = device
+        f.attrs["seed"] = seed
+        n = num_nodes
+        frames = f.create_group("frames")
+        frames.create_dataset("time", (0,), maxshape=(None,), dtype="f8")
+        fluid = frames.create_group("fluid")
+        chunk = lambda *s: (1,) + s  # one frame per chunk
+        fluid.create_dataset("x", (0, n, 2), maxshape=(None, n, 2), dtype="f8", chunks=chunk(n, 2))
+        fluid.create_dataset("u", (0, n, 2), maxshape=(None, n, 2), dtype="f8", chunks=chunk(n, 2))
+        fluid.create_dataset("p", (0, n), maxshape=(None, n), dtype="f8", chunks=chunk(n))
+        fluid.create_dataset("active", (0, n), maxshape=(None, n), dtype="bool", chunks=chunk(n))
+        steps = f.create_group("steps")
+        for name in STEP_FIELDS:
+            steps.create_dataset(name, (0,), maxshape=(None,), dtype="f8", chunks=(4096,))
+        f.swmr_mode = True
+        self._pending = []
+
+    def add_step(self, record) -> None:
+        self._pending.append(tuple(getattr(record, k) for k in STEP_FIELDS))
+
+    def _flush_steps(self) -> None:
+        if not self._pending:
+            return
+        rows = np.array(self._pending, dtype=np.float64)
+        for k, name in enumerate(STEP_FIELDS):
+            ds = self.file["steps"][name]
+            start = ds.shape[0]
+            ds.resize((start + len(rows),))
+            ds[start:] = rows[:, k]
+        self._pending = []
+
+    def add_frame(self, t: float, x, u, p, active) -> None:
+        fr = self.file["frames"]
+        k = fr["time"].shape[0]
+        for name, value in (("x", x), ("u", u), ("p", p), ("active", active)):
+            ds = fr["fluid"][name]
+            ds.resize((k + 1,) + ds.shape[1:])
+            ds[k] = value
+        fr["time"].resize((k + 1,))
+        fr["time"][k] = t
+        self._flush_steps()
+        self.file.flush()
+
+    def close(self, **summary) -> None:
+        """Write what is pending and close; ``summary`` becomes root attributes (SWMR forbids
+        new attributes, so the file is reopened for them)."""
+        if self.file.id.valid:
+            self._flush_steps()
+            self.file.flush()
+            self.file.close()
+        if summary:
+            with h5py.File(self.path, "r+") as f:
+                for k, v in summary.items():
+                    f.attrs[k] = v
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

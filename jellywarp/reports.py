@@ -1,0 +1,168 @@
+"""Reports that run a scene many times: convergence (error against wall time) and the benchmark."""
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jellywarp.scene import SceneError, load_scene
+
+SETTINGS = (("mls2", "lattice"), ("mls2", "continuum"), ("shepard", "lattice"),
+            ("shepard", "continuum"))
+
+
+def _resolution(scene, n: int) -> list[int]:
+    """n nodes along the longer side, square cells."""
+    sx, sy = scene.domain.size
+    long = max(sx, sy)
+    return [max(4, round(n * sx / long)), max(4, round(n * sy / long))]
+
+
+def _settings(text: str):
+    if text == "all":
+        return SETTINGS
+    out = []
+    for item in text.split(","):
+        remap, _, lam = item.partition("/")
+        if (remap, lam) not in SETTINGS:
+            raise SceneError(f"--settings {item}: expected remap/lambda with remap in mls2, "
+                             "shepard and lambda in lattice, continuum")
+        out.append((remap, lam))
+    return out
+
+
+def convergence_report(args) -> int:
+    """`jellywarp report convergence SCENE`: table, CSV and PNG of error against wall time."""
+    from jellywarp.cli import check_device
+    from jellywarp.run import run_scene
+    from jellywarp.validation import ModeAmplitude, measure
+
+    base = load_scene(args.scene, args.overrides)
+    if base.validation.reference in ("none", "still_water"):
+        raise SceneError(f"validation.reference = {base.validation.reference!r}: the convergence "
+                         "report needs taylor_green, poiseuille or ghia")
+    try:
+        sizes = [int(s) for s in args.resolutions.split(",")]
+    except ValueError:
+        raise SceneError(f"--resolutions {args.resolutions}: expected integers like 32,64,100") from None
+    settings = _settings(args.settings)
+    check_device(args.device)
+    metric = "max_dev" if base.validation.reference == "ghia" else "l2"
+    rows = []
+    for remap, lam in settings:
+        for n in sizes:
+            res = _resolution(base, n)
+            scene = load_scene(args.scene, list(args.overrides) + [
+                f"method.remap={remap}", f"method.laplacian_lambda={lam}",
+                f"domain.resolution={res}"])
+            tracker = ModeAmplitude(scene) if scene.validation.reference == "taylor_green" else None
+            t0 = time.perf_counter()
+            summary, sim = run_scene(scene, None, device=args.device, progress=False,
+                                     on_step=tracker)
+            wall = time.perf_counter() - t0
+            m = measure(scene, sim, tracker)
+            row = dict(remap=remap, laplacian_lambda=lam, nx=res[0], ny=res[1], h=sim.h,
+                       steps=summary.steps, wall_time=wall, error=m[metric],
+                       nu_effective=m.get("nu_effective", float("nan")),
+                       decay_error=m.get("decay_error", float("nan")),
+                       stopped=summary.error or "")
+            rows.append(row)
+            print(f"  {remap}/{lam} {res[0]}x{res[1]}: {metric} {m[metric]:.4g}, wall {wall:.1f} s"
+                  + (f", STOPPED: {summary.error}" if summary.error else ""), flush=True)
+
+    orders = {}
+    for remap, lam in settings:
+        sel = [r for r in rows if r["remap"] == remap and r["laplacian_lambda"] == lam
+               and np.isfinite(r["error"]) and r["error"] > 0]
+        if len(sel) >= 2:
+            orders[(remap, lam)] = float(np.polyfit(np.log([r["h"] for r in sel]),
+                                                    np.log([r["error"] for r in sel]), 1)[0])
+    nu = load_scene(args.scene, args.overrides).fluid.viscosity
+    lines = [f"convergence of {base.name} ({metric}; reference {base.validation.reference}; "
+             f"nu = {nu:g} m^2/s; device {args.device})",
+             f"{'remap':8} {'lambda':10} {'grid':>9} {'steps':>6} {'wall s':>8} {metric:>10} "
+             f"{'nu_eff/nu':>10} {'decay err':>10} {'order':>6}"]
+    for r in rows:
+        order = orders.get((r["remap"], r["laplacian_lambda"]), float("nan"))
+        lines.append(f"{r['remap']:8} {r['laplacian_lambda']:10} {r['nx']:>4}x{r['ny']:<4} "
+                     f"{r['steps']:>6} {r['wall_time']:>8.1f} {r['error']:>10.4g} "
+                     f"{r['nu_effective'] / nu:>10.3f} {100 * r['decay_error']:>9.2f}% "
+                     f"{order:>6.2f}")
+    text = "\n".join(lines)
+    print(text)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{base.name}.txt").write_text(text + "\n")
+    with open(out / f"{base.name}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    _plot_convergence(rows, settings, orders, metric, base.name, out / f"{base.name}.png")
+    print(f"wrote {out / (base.name + '.txt')}, .csv and .png")
+    return 0
+
+
+def _plot_convergence(rows, settings, orders, metric, name, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), dpi=120)
+    for remap, lam in settings:
+        sel = [r for r in rows if r["remap"] == remap and r["laplacian_lambda"] == lam]
+        order = orders.get((remap, lam))
+        label = f"{remap}, {lam} lambda" + (f" (order {order:.2f})" if order is not None else "")
+        ax.loglog([r["wall_time"] for r in sel], [r["error"] for r in sel], "o-", label=label)
+        for r in sel:
+            ax.annotate(f"{r['nx']}x{r['ny']}", (r["wall_time"], r["error"]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 4))
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel({"l2": "relative L2 velocity error", "max_dev":
+                   "max deviation from Ghia et al. [lid speed]"}[metric])
+    ax.set_title(f"{name}: error against run time")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def benchmark(args) -> int:
+    """`jellywarp benchmark`: ms per step split into neighbours, assembly, solve and the rest."""
+    import warp as wp
+    from jellywarp.cli import check_device
+    from jellywarp.fluid import FluidSimulation
+
+    check_device(args.device)
+    try:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    except ValueError:
+        raise SceneError(f"--sizes {args.sizes}: expected integers like 50,100,200") from None
+    dev = wp.get_device(args.device)
+    print(f"benchmark: {Path(args.scene).name}, device {dev} ({dev.name}), {args.steps} steps "
+          f"after 3 warm-up steps; ms per step, setup in ms")
+    header = (f"{'grid':>9} {'nodes':>7} {'neighbours':>10} {'assembly':>9} {'solve':>8} "
+              f"{'rest':>8} {'total':>8} | {'matrix':>7} {'factor':>8}")
+    print(header)
+    for n in sizes:
+        scene = load_scene(args.scene, [f"domain.resolution=[{n},{n}]", "time.end=1e6"])
+        sim = FluidSimulation(scene, args.device, profile=True)
+        for _ in range(3):
+            sim.step()
+        for k in sim.timings:
+            sim.timings[k] = 0.0
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            sim.step()
+        wp.synchronize_device(dev)
+        total = (time.perf_counter() - t0) / args.steps * 1e3
+        t = {k: v / args.steps * 1e3 for k, v in sim.timings.items()}
+        print(f"{n:>4}x{n:<4} {sim.N:>7} {t['neighbours']:>10.2f} {t['assembly']:>9.2f} "
+              f"{t['solve']:>8.2f} {t['rest']:>8.2f} {total:>8.2f} | "
+              f"{1e3 * sim.setup_timings['assembly']:>7.1f} {1e3 * sim.setup_timings['factor']:>8.1f}",
+              flush=True)
+    print("neighbours: hash grid of the moved particles; assembly: right side of eq. 9 and its "
+          "copy to the host; solve: UMFPACK back-substitution, residual and copy back; rest: "
+          "viscous term, projection, move, remap, diagnostics. matrix/factor: once per run.")
+    return 0

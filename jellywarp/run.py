@@ -1,0 +1,107 @@
+"""Running a scene: the time loop, frames to run.h5, progress and the closing summary."""
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from jellywarp.fluid import FluidSimulation, SimulationError
+from jellywarp.output import RunWriter
+from jellywarp.progress import Progress
+from jellywarp.scene import Scene
+
+
+@dataclass
+class RunSummary:
+    steps: int
+    wall_time: float
+    simulated_time: float
+    dt: float
+    max_solver_residual: float
+    kinetic_energy: float
+    max_divergence_before: float
+    max_divergence: float
+    path: Path | None
+    error: str | None = None
+
+    def lines(self) -> list[str]:
+        out = [f"steps {self.steps}, simulated {self.simulated_time:.4g} s with dt {self.dt:.4g} s,"
+               f" wall time {self.wall_time:.1f} s ({1e3 * self.wall_time / max(self.steps, 1):.1f}"
+               " ms/step)",
+               f"worst relative solver residual {self.max_solver_residual:.2e}",
+               f"final kinetic energy {self.kinetic_energy:.6g} J/m",
+               f"max |div u| over the run: before projection {self.max_divergence_before:.3e} 1/s,"
+               f" after {self.max_divergence:.3e} 1/s"]
+        if self.path:
+            out.append(f"wrote {self.path}")
+        if self.error:
+            out.append(f"STOPPED: {self.error}")
+        return out
+
+
+def step_count(scene: Scene, dt: float) -> tuple[int, float]:
+    """Number of steps to reach time.end and the step used: an automatic dt is shortened so the
+    steps end exactly at time.end; a fixed dt is kept."""
+    if scene.time.dt > 0:
+        return max(1, round(scene.time.end / dt)), dt
+    n = max(1, math.ceil(scene.time.end / dt - 1e-9))
+    return n, scene.time.end / n
+
+
+def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
+              progress: bool = True, on_step=None) -> tuple[RunSummary, FluidSimulation]:
+    """Run ``scene`` to its end time. Writes ``out_dir/run.h5`` when ``out_dir`` is given.
+
+    A SimulationError stops the loop; the frames written so far stay in the file and the error
+    is returned in the summary (``error``), with the file closed cleanly.
+    """
+    sim = FluidSimulation(scene, device)
+    n_steps, sim.dt = step_count(scene, sim.dt)
+    writer = None
+    if out_dir is not None:
+        writer = RunWriter(Path(out_dir) / "run.h5", scene, sim.N, str(sim.device), seed)
+    frame_dt = scene.output.frame_interval
+    next_frame = 0.0
+    bar = Progress(n_steps, scene.name) if progress else None
+    worst = dict(res=0.0, d0=0.0, d1=0.0)
+    record = None
+    error = None
+    t0 = time.perf_counter()
+
+    def frame():
+        writer.add_frame(sim.time, sim.nodes(), sim.velocity(), sim.pressure(), sim.active_nodes())
+
+    try:
+        if writer:
+            frame()
+            next_frame += frame_dt
+        for _ in range(n_steps):
+            record = sim.step()
+            worst["res"] = max(worst["res"], record.solver_residual)
+            worst["d0"] = max(worst["d0"], record.max_divergence_before)
+            worst["d1"] = max(worst["d1"], record.max_divergence)
+            if writer:
+                writer.add_step(record)
+                if sim.time >= next_frame - 0.5 * sim.dt:
+                    frame()
+                    next_frame += frame_dt
+            if on_step:
+                on_step(sim, record)
+            if bar:
+                bar.update(record.step, f"KE {record.kinetic_energy:.3e}")
+    except SimulationError as err:
+        error = str(err)
+    finally:
+        if bar:
+            bar.close()
+    wall = time.perf_counter() - t0
+    summary = RunSummary(
+        steps=sim.step_index, wall_time=wall, simulated_time=sim.time, dt=sim.dt,
+        max_solver_residual=worst["res"],
+        kinetic_energy=record.kinetic_energy if record else 0.0,
+        max_divergence_before=worst["d0"], max_divergence=worst["d1"],
+        path=writer.path if writer else None, error=error)
+    if writer:
+        writer.close(steps=summary.steps, wall_time=wall, max_solver_residual=worst["res"],
+                     stopped=error or "")
+    return summary, sim

@@ -1,0 +1,69 @@
+"""Error measures of a finished run against its scene's reference (``[validation] reference``)."""
+
+import numpy as np
+
+from jellywarp import reference as ref
+from jellywarp.scene import Scene
+
+
+class ModeAmplitude:
+    """Tracks the Taylor-Green mode amplitude each step (an ``on_step`` callback of run_scene)."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.times, self.amplitudes = [], []
+        self._shape = None
+
+    def __call__(self, sim, record):
+        if self._shape is None:
+            x = sim.nodes()
+            self._shape = ref.taylor_green_velocity(x, 0.0, self.scene) / self.scene.initial.amplitude
+        u = sim.velocity()
+        a = np.sum(u * self._shape) / np.sum(self._shape * self._shape)
+        self.times.append(record.time)
+        self.amplitudes.append(a)
+
+    def decay_rate(self) -> float:
+        """Least-squares slope of -log(amplitude) against time [1/s]."""
+        return float(-np.polyfit(np.array(self.times), np.log(np.array(self.amplitudes)), 1)[0])
+
+
+def measure(scene: Scene, sim, tracker=None) -> dict:
+    """Errors of the final state; keys depend on the reference.
+
+    taylor_green: ``l2`` (relative L2 velocity error at the end), ``decay_rate``,
+    ``decay_rate_exact``, ``decay_error`` (relative), ``nu_effective`` (the viscosity the decay
+    rate implies). poiseuille: ``l2``, ``nu_effective`` (from a least-squares parabola).
+    ghia: ``max_dev`` (worst deviation over Ghia's tabulated points, in lid-speed units),
+    ``max_dev_u``, ``max_dev_v``. still_water: ``max_speed``.
+    """
+    kind = scene.validation.reference
+    x, u = sim.nodes(), sim.velocity()
+    if kind == "taylor_green":
+        exact = ref.taylor_green_velocity(x, sim.time, scene)
+        out = dict(l2=float(np.linalg.norm(u - exact) / np.linalg.norm(exact)))
+        if tracker is not None:
+            rate = tracker.decay_rate()
+            rate0 = ref.taylor_green_decay_rate(scene)
+            out.update(decay_rate=rate, decay_rate_exact=rate0, decay_error=rate / rate0 - 1.0,
+                       nu_effective=scene.fluid.viscosity * rate / rate0)
+        return out
+    if kind == "poiseuille":
+        exact = ref.poiseuille_velocity(x, scene)
+        shape = exact / np.abs(exact).max()
+        amp = np.sum(u * shape) / np.sum(shape * shape)
+        return dict(l2=float(np.linalg.norm(u - exact) / np.linalg.norm(exact)),
+                    nu_effective=float(scene.fluid.viscosity * np.abs(exact).max() / amp))
+    if kind == "ghia":
+        lid = scene.domain.top_velocity[0]
+        re = round(lid * scene.domain.size[0] / scene.fluid.viscosity)
+        if re not in ref.GHIA_U:
+            raise ValueError(f"Ghia et al. tabulate Re = 100 and 400, not {re}")
+        nx, ny = scene.domain.resolution
+        u_line, v_line = ref.cavity_centrelines(u, nx, ny, lid)
+        du = float(np.abs(u_line - ref.GHIA_U[re]).max())
+        dv = float(np.abs(v_line - ref.GHIA_V[re]).max())
+        return dict(max_dev=max(du, dv), max_dev_u=du, max_dev_v=dv, reynolds=re)
+    if kind == "still_water":
+        return dict(max_speed=float(np.abs(u).max()))
+    return {}

@@ -1,0 +1,127 @@
+"""The whole step against invariants and analytic solutions, at sizes CI affords.
+
+Full-size figures (100 x 100) come from `jellywarp run` and `jellywarp report convergence`; see
+README.md, "Validation".
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jellywarp.domain import NodeGrid
+from jellywarp.fluid import FluidSimulation
+from jellywarp.run import run_scene
+from jellywarp.scene import load_scene
+from jellywarp.validation import ModeAmplitude, measure
+
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
+
+
+def scene(name, *overrides):
+    return load_scene(SCENES / f"{name}.toml", list(overrides))
+
+
+def test_ghosts_mirror_walls_and_wrap_periodic_sides():
+    grid = NodeGrid(4, 3, (0.0, 0.0), (1.0, 0.75), (True, False), {"top": (2.0, 0.0)})
+    g = grid.ghosts(2)
+    nodes = grid.node_positions()
+    pos = g.mirror * nodes[g.src] + g.offset
+    assert len(g.src) == (4 + 4) * (3 + 4) - 12
+    # every ghost lies outside the box in y or is a periodic image in x
+    outside = (pos[:, 1] < 0) | (pos[:, 1] > 0.75) | (pos[:, 0] < 0) | (pos[:, 0] > 1)
+    assert outside.all()
+    below = pos[:, 1] < 0
+    np.testing.assert_allclose(pos[below, 1], -nodes[g.src[below], 1])
+    above = pos[:, 1] > 0.75
+    np.testing.assert_allclose(pos[above, 1], 1.5 - nodes[g.src[above], 1])
+    np.testing.assert_allclose(g.shift[above], [[4.0, 0.0]] * above.sum())   # 2 U_lid
+    assert (g.scale[below | above] == -1).all()
+    side = ~(below | above)
+    assert (g.scale[side] == 1).all()
+    np.testing.assert_allclose(np.abs(pos[side, 0] - nodes[g.src[side], 0]), 1.0)
+
+
+def test_pressure_matrix_is_the_laplacian_kernel():
+    """The device-assembled CSR of eq. 9 applied to a field equals eq. 5 applied by its kernel
+    (ghost values filled by the Neumann and periodic rules); its rows sum to zero."""
+    import warp as wp
+    from jellywarp.kernels import fluid as K
+    sim = FluidSimulation(scene("poiseuille", "domain.resolution=[8, 12]"), "cpu")
+    lap = sim.laplacian_matrix
+    np.testing.assert_allclose(lap @ np.ones(sim.N), 0.0, atol=1e-9 * abs(lap).max())
+    x = sim.nodes()
+    phi = np.sin(3 * x[:, 0] * 2 * np.pi / 0.5) + x[:, 1] ** 3
+    ext = wp.array(np.concatenate([phi, np.zeros(sim.G)]), dtype=wp.float64)
+    wp.launch(K.ghost_scalars, sim.G, [ext, sim.ghost_src, sim.N])
+    vec = wp.array(np.stack([ext.numpy(), np.zeros(sim.N + sim.G)], axis=1), dtype=wp.vec2d)
+    out = wp.zeros(sim.N, dtype=wp.vec2d)
+    wp.launch(K.laplacian, sim.N, [sim.x, sim.re, sim.nbr, sim.count, sim.n0, sim.lam, vec, out])
+    np.testing.assert_allclose(lap @ phi, out.numpy()[:, 0], rtol=1e-10, atol=1e-8)
+
+
+def test_still_water_stays_still(device, tmp_path):
+    """Closed box at rest: max |u| below 1e-6 m/s after 1 s; no particle leaves the box."""
+    sc = scene("still_water", "domain.resolution=[24, 24]")
+    escaped = []
+
+    def watch(sim, record):
+        moved = sim.x_moved.numpy()[: sim.N]
+        escaped.append(np.count_nonzero((moved < 0) | (moved > 0.2)))
+
+    summary, sim = run_scene(sc, tmp_path, device=device, progress=False, on_step=watch)
+    assert summary.error is None and sim.time == pytest.approx(1.0)
+    assert np.abs(sim.velocity()).max() < 1e-6
+    assert sum(escaped) == 0
+
+
+def test_taylor_green_decay_and_convergence():
+    """Decay rate 8 pi^2 nu within 6% at 64 x 64 (measured 4.3%; 1.3% at 100 x 100, see README);
+    L2 error falls at order 1.4 or better from 32 to 64 (measured 1.65); the paper's settings
+    (Shepard remap, continuum lambda) decay far too fast."""
+    results = {}
+    for n in (32, 64):
+        sc = scene("taylor_green", f"domain.resolution=[{n}, {n}]", "time.end=0.5")
+        tracker = ModeAmplitude(sc)
+        summary, sim = run_scene(sc, None, progress=False, on_step=tracker)
+        results[n] = measure(sc, sim, tracker)
+        assert summary.max_solver_residual < 1e-10
+    assert abs(results[64]["decay_error"]) < 0.06
+    order = np.log(results[32]["l2"] / results[64]["l2"]) / np.log(2)
+    assert order > 1.4, results
+    sc = scene("taylor_green", "domain.resolution=[48, 48]", "time.end=0.5",
+               "method.remap=shepard", "method.laplacian_lambda=continuum")
+    tracker = ModeAmplitude(sc)
+    _, sim = run_scene(sc, None, progress=False, on_step=tracker)
+    paper = measure(sc, sim, tracker)
+    assert paper["decay_error"] > 1.0  # the Shepard remap's numerical viscosity
+
+
+def test_projection_removes_more_divergence_as_resolution_grows():
+    """MPS projection is approximate: after/before ratio of max |div| per step shrinks with h."""
+    ratios = []
+    for n in (16, 32, 64):
+        sc = scene("taylor_green", f"domain.resolution=[{n}, {n}]", "time.end=0.1")
+        steps = []
+        run_scene(sc, None, progress=False,
+                  on_step=lambda sim, r: steps.append(r.max_divergence / r.max_divergence_before))
+        ratios.append(np.median(steps[1:]))
+    assert ratios[0] > ratios[1] > ratios[2], ratios
+
+
+def test_cavity_re100_matches_ghia():
+    """32 x 32, Re = 100: every tabulated centreline point within 0.02 of Ghia et al."""
+    sc = scene("cavity", "domain.resolution=[32, 32]", "time.end=20")
+    summary, sim = run_scene(sc, None, progress=False)
+    m = measure(sc, sim)
+    assert summary.max_solver_residual < 1e-10
+    assert m["max_dev"] < 0.02, m
+
+
+def test_poiseuille_profile():
+    """Steady body-force driven channel: within 2% (L2) of u = f y (H - y) / (2 nu)."""
+    sc = scene("poiseuille", "domain.resolution=[10, 20]")
+    summary, sim = run_scene(sc, None, progress=False)
+    m = measure(sc, sim)
+    assert m["l2"] < 0.02, m
+    assert abs(m["nu_effective"] / sc.fluid.viscosity - 1) < 0.02

@@ -1,0 +1,78 @@
+"""Scenes: checking, overrides, the resolved TOML, and the CLI's exit status 2 on bad input."""
+
+from pathlib import Path
+
+import pytest
+
+from jellywarp.cli import main
+from jellywarp.scene import SceneError, check_scene, load_scene, scene_to_toml
+
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
+
+
+@pytest.mark.parametrize("name", ["still_water", "cavity", "taylor_green", "poiseuille"])
+def test_shipped_scenes_load_and_round_trip(name, tmp_path):
+    scene = load_scene(SCENES / f"{name}.toml")
+    text = scene_to_toml(scene)
+    (tmp_path / "again.toml").write_text(text)
+    assert load_scene(tmp_path / "again.toml") == scene
+
+
+def test_override_any_key():
+    scene = load_scene(SCENES / "cavity.toml", ["domain.resolution=[12, 16]", "method.remap=shepard",
+                                                "fluid.viscosity=0.0025", "time.cfl=0.25"])
+    assert scene.domain.resolution == (12, 16)
+    assert scene.method.remap == "shepard"
+    assert scene.fluid.viscosity == 0.0025 and scene.time.cfl == 0.25
+
+
+@pytest.mark.parametrize("data, words", [
+    ({"domain": {"resolutoin": [10, 10]}}, ["domain.resolutoin", "allowed keys", "resolution"]),
+    ({"domain": {"resolution": [-5, 10]}}, ["domain.resolution[0]", "-5", ">= 4"]),
+    ({"fluid": {"viscosity": "water"}}, ["fluid.viscosity", '"water"', "a number"]),
+    ({"fluid": {"viscosity": -1.0}}, ["fluid.viscosity", "-1.0", ">= 0.0"]),
+    ({"method": {"remap": "cubic"}}, ["method.remap", "mls2", "shepard"]),
+    ({"domain": {"periodic": [1, 0]}}, ["domain.periodic[0]", "true or false"]),
+    ({"domain": {"resolution": [10.5, 10]}}, ["domain.resolution[0]", "an integer"]),
+    ({"time": {"cfl": 0.0}}, ["time.cfl", "> 0.0"]),
+    ({"initial": {"velocity": "taylor_green"}}, ["taylor_green", "periodic"]),
+    ({"fluid": {"body_force": [0.0, -9.81]}}, ["fluid.body_force", "periodic along y"]),
+    ({"domain": {"top_velocity": [0.0, 1.0]}}, ["top_velocity", "along itself"]),
+    ({"colour": "blue"}, ["unknown key colour"]),
+])
+def test_bad_values_name_the_key_and_the_allowed_range(data, words):
+    with pytest.raises(SceneError) as err:
+        check_scene(data)
+    for w in words:
+        assert w in str(err.value)
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[domain]\nresolution = [10, 10]\nsize = [1.0, 1.0]\nwalls = 3\n", ["domain.walls"]),
+    ("[domain]\nresolution = [-10, 10]\n", ["domain.resolution[0]", ">= 4"]),
+    ("[fluid]\nviscosity = \"thick\"\n", ["fluid.viscosity", "a number"]),
+    (None, ["not found"]),
+    ("[domain\nresolution = 3\n", ["not valid TOML"]),
+])
+def test_cli_exits_2_and_writes_nothing(tmp_path, capsys, text, words):
+    path = _write(tmp_path, text) if text is not None else tmp_path / "missing.toml"
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err
+    assert not out.exists()
+
+
+def test_cli_bad_override_exits_2(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(SCENES / "cavity.toml"), "--set", "fluid.viscosity=abc",
+                 "--out", str(out), "--quiet"]) == 2
+    assert "fluid.viscosity" in capsys.readouterr().err
+    assert not out.exists()
