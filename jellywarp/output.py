@@ -1,7 +1,9 @@
 """run.h5: one HDF5 file per run (layout in README.md, "Output").
 
-The file is opened in SWMR mode after its datasets exist, and flushed after every frame, so a
-run killed part-way leaves a file that h5py opens, holding every frame written before.
+The file is changed only while a frame is appended (per-step records wait in memory until the
+next frame) and flushed right after, so a run killed part-way leaves a file that h5py opens,
+holding every frame written before. (SWMR mode is not used: after a crash its consistency flags
+make a plain h5py.File() refuse the file until h5clear is run.)
 """
 
 from pathlib import Path
@@ -23,7 +25,7 @@ class RunWriter:
     def __init__(self, path, scene: Scene, num_nodes: int, device: str, seed: int):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = h5py.File(self.path, "w", libver="latest")
+        f = h5py.File(self.path, "w")
         self.file = f
         f.attrs["scene"] = scene_to_toml(scene)
         f.attrs["jellywarp_version"] = jellywarp.__version__
@@ -42,7 +44,7 @@ class RunWriter:
         steps = f.create_group("steps")
         for name in STEP_FIELDS:
             steps.create_dataset(name, (0,), maxshape=(None,), dtype="f8", chunks=(4096,))
-        f.swmr_mode = True
+        f.flush()
         self._pending = []
 
     def add_step(self, record) -> None:
@@ -72,16 +74,12 @@ class RunWriter:
         self.file.flush()
 
     def close(self, **summary) -> None:
-        """Write what is pending and close; ``summary`` becomes root attributes (SWMR forbids
-        new attributes, so the file is reopened for them)."""
+        """Write what is pending, ``summary`` as root attributes, and close."""
         if self.file.id.valid:
             self._flush_steps()
-            self.file.flush()
+            for k, v in summary.items():
+                self.file.attrs[k] = v
             self.file.close()
-        if summary:
-            with h5py.File(self.path, "r+") as f:
-                for k, v in summary.items():
-                    f.attrs[k] = v
 
     def __enter__(self):
         return self

@@ -40,12 +40,14 @@ class RunSummary:
 
 
 def step_count(scene: Scene, dt: float) -> tuple[int, float]:
-    """Number of steps to reach time.end and the step used: an automatic dt is shortened so the
-    steps end exactly at time.end; a fixed dt is kept."""
+    """Number of steps to reach time.end and the step used. A fixed dt is kept; an automatic dt
+    is shortened so that a whole number of steps fills each frame interval (frames fall on
+    multiples of output.frame_interval)."""
     if scene.time.dt > 0:
         return max(1, round(scene.time.end / dt)), dt
-    n = max(1, math.ceil(scene.time.end / dt - 1e-9))
-    return n, scene.time.end / n
+    per_frame = math.ceil(scene.output.frame_interval / dt - 1e-9)
+    dt = scene.output.frame_interval / per_frame
+    return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
 
 
 def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
