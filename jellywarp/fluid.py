@@ -155,6 +155,8 @@ class FluidSimulation:
         self.rhs = wp.zeros(N, dtype=wp.float64, device=dev)
         self.active = wp.full(N, 1, dtype=wp.int32, device=dev)
         self.diag = wp.zeros(4, dtype=wp.float64, device=dev)
+        pinned = dev.is_cuda
+        self.p_host = wp.zeros(N, dtype=wp.float64, device="cpu", pinned=pinned)
         self.grid_points = wp.zeros(NG, dtype=wp.vec3, device=dev)
         self.moved_points = wp.zeros(NG, dtype=wp.vec3, device=dev)
         dims = (max(8, min(256, self.grid.nx + 2 * layers)), max(8, min(256, self.grid.ny + 2 * layers)), 1)
@@ -247,7 +249,8 @@ class FluidSimulation:
         t = self._tick("assembly", t)
         sol = self.solver.solve(rhs)
         residual = relative_residual(self.matrix, sol, rhs)
-        wp.copy(self.p, wp.array(sol[:N], dtype=wp.float64, device=self.device), count=N)
+        self.p_host.numpy()[:] = sol[:N]
+        wp.copy(self.p, self.p_host, count=N)
         t = self._tick("solve", t)
         # 3. projection, eq. 8
         self._launch(K.ghost_scalars, G, [self.p, self.ghost_src, N])

@@ -1,6 +1,5 @@
 """run.h5: layout, stored scene, a killed run's file, the stop on NaN/CFL, cpu against cuda."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -54,7 +53,7 @@ def test_killed_run_leaves_a_readable_file(tmp_path):
            str(out), "--quiet", "--set", "domain.resolution=[40, 40]", "--set", "time.end=1000",
            "--set", "output.frame_interval=0.05"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                            cwd=tmp_path)
     try:
         deadline = time.time() + 60
         frames = 0
