@@ -57,15 +57,24 @@ def convergence_report(args) -> int:
                 f"method.remap={remap}", f"method.laplacian_lambda={lam}",
                 f"domain.resolution={res}"])
             tracker = ModeAmplitude(scene) if scene.validation.reference == "taylor_green" else None
+            ratios = []
+
+            def on_step(sim, record):
+                if tracker:
+                    tracker(sim, record)
+                if record.max_divergence_before > 0:
+                    ratios.append(record.max_divergence / record.max_divergence_before)
+
             t0 = time.perf_counter()
             summary, sim = run_scene(scene, None, device=args.device, progress=False,
-                                     on_step=tracker)
+                                     on_step=on_step)
             wall = time.perf_counter() - t0
             m = measure(scene, sim, tracker)
             row = dict(remap=remap, laplacian_lambda=lam, nx=res[0], ny=res[1], h=sim.h,
                        steps=summary.steps, wall_time=wall, error=m[metric],
                        nu_effective=m.get("nu_effective", float("nan")),
                        decay_error=m.get("decay_error", float("nan")),
+                       divergence_ratio=float(np.median(ratios)) if ratios else float("nan"),
                        stopped=summary.error or "")
             rows.append(row)
             print(f"  {remap}/{lam} {res[0]}x{res[1]}: {metric} {m[metric]:.4g}, wall {wall:.1f} s"
@@ -82,13 +91,16 @@ def convergence_report(args) -> int:
     lines = [f"convergence of {base.name} ({metric}; reference {base.validation.reference}; "
              f"nu = {nu:g} m^2/s; device {args.device})",
              f"{'remap':8} {'lambda':10} {'grid':>9} {'steps':>6} {'wall s':>8} {metric:>10} "
-             f"{'nu_eff/nu':>10} {'decay err':>10} {'order':>6}"]
+             f"{'nu_eff/nu':>10} {'decay err':>10} {'div ratio':>9} {'order':>6}"]
     for r in rows:
         order = orders.get((r["remap"], r["laplacian_lambda"]), float("nan"))
         lines.append(f"{r['remap']:8} {r['laplacian_lambda']:10} {r['nx']:>4}x{r['ny']:<4} "
                      f"{r['steps']:>6} {r['wall_time']:>8.1f} {r['error']:>10.4g} "
                      f"{r['nu_effective'] / nu:>10.3f} {100 * r['decay_error']:>9.2f}% "
-                     f"{order:>6.2f}")
+                     f"{r['divergence_ratio']:>9.3f} {order:>6.2f}")
+    lines.append("nu_eff/nu: effective over set viscosity (from the decay rate or the fitted "
+                 "profile); div ratio: median over steps of max|div u**| / max|div u*|; order: "
+                 "slope of log error against log h")
     text = "\n".join(lines)
     print(text)
     out = Path(args.out)
