@@ -103,7 +103,10 @@ def initial_velocity(scene: Scene, x: np.ndarray) -> np.ndarray:
     if scene.initial.velocity == "taylor_green":
         from jellywarp.reference import taylor_green_velocity
         return taylor_green_velocity(x, 0.0, scene)
-    return np.zeros_like(x)
+    u = np.zeros_like(x)
+    if scene.initial.velocity == "uniform":
+        u[:, 0] = scene.initial.amplitude
+    return u
 
 
 class FluidSimulation:

@@ -53,6 +53,10 @@ GHIA_U = {
                    -0.11477, -0.17119, -0.32726, -0.24299, -0.14612, -0.10338, -0.09266,
                    -0.08186, 0.00000]),
 }
+# Re = 400, v at x = 0.9063 is tabulated as -0.23827 between -0.22847 and -0.44993: widely
+# taken as a misprint in the table (other solvers give about -0.38 there). It is kept as printed
+# and reported, with the worst deviation over the other points given beside it.
+GHIA_SUSPECT_V = {400: 5}
 GHIA_X = np.array([1.0000, 0.9688, 0.9609, 0.9531, 0.9453, 0.9063, 0.8594, 0.8047, 0.5000,
                    0.2344, 0.2266, 0.1563, 0.0938, 0.0781, 0.0703, 0.0625, 0.0000])
 GHIA_V = {

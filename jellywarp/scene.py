@@ -45,7 +45,8 @@ class Fluid:
 
 @dataclass(frozen=True)
 class Initial:
-    velocity: str = _key("rest", "initial velocity field", choices=("rest", "taylor_green"))
+    velocity: str = _key("rest", "initial velocity field: rest, taylor_green, or uniform "
+                         "(amplitude along x)", choices=("rest", "taylor_green", "uniform"))
     amplitude: float = _key(1.0, "velocity amplitude of the initial field [m/s]", lo=0.0)
 
 
@@ -207,6 +208,8 @@ def check_scene(data: dict) -> Scene:
     d = scene.domain
     if scene.initial.velocity == "taylor_green" and not all(d.periodic):
         raise SceneError('initial.velocity = "taylor_green" needs domain.periodic = [true, true]')
+    if scene.initial.velocity == "uniform" and not d.periodic[0]:
+        raise SceneError('initial.velocity = "uniform" needs domain.periodic = [true, ...]')
     for axis, sides in ((0, ("left", "right")), (1, ("bottom", "top"))):
         moving = [s for s in sides if any(getattr(d, f"{s}_velocity"))]
         if d.periodic[axis] and moving:

@@ -35,7 +35,8 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
     ``decay_rate_exact``, ``decay_error`` (relative), ``nu_effective`` (the viscosity the decay
     rate implies). poiseuille: ``l2``, ``nu_effective`` (from a least-squares parabola).
     ghia: ``max_dev`` (worst deviation over Ghia's tabulated points, in lid-speed units),
-    ``max_dev_u``, ``max_dev_v``. still_water: ``max_speed``.
+    ``max_dev_u``, ``max_dev_v``, and at Re = 400 ``max_dev_without_suspect_point`` (see
+    reference.GHIA_SUSPECT_V). still_water: ``max_speed``.
     """
     kind = scene.validation.reference
     x, u = sim.nodes(), sim.velocity()
@@ -61,9 +62,14 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
             raise ValueError(f"Ghia et al. tabulate Re = 100 and 400, not {re}")
         nx, ny = scene.domain.resolution
         u_line, v_line = ref.cavity_centrelines(u, nx, ny, lid)
-        du = float(np.abs(u_line - ref.GHIA_U[re]).max())
-        dv = float(np.abs(v_line - ref.GHIA_V[re]).max())
-        return dict(max_dev=max(du, dv), max_dev_u=du, max_dev_v=dv, reynolds=re)
+        du = np.abs(u_line - ref.GHIA_U[re])
+        dv = np.abs(v_line - ref.GHIA_V[re])
+        out = dict(max_dev=float(max(du.max(), dv.max())), max_dev_u=float(du.max()),
+                   max_dev_v=float(dv.max()), reynolds=re)
+        if re in ref.GHIA_SUSPECT_V:
+            out["max_dev_without_suspect_point"] = float(
+                max(du.max(), np.delete(dv, ref.GHIA_SUSPECT_V[re]).max()))
+        return out
     if kind == "still_water":
         return dict(max_speed=float(np.abs(u).max()))
     return {}

@@ -75,6 +75,20 @@ def test_still_water_stays_still(device, tmp_path):
     assert sum(escaped) == 0
 
 
+def test_uniform_stream_stays_uniform(device):
+    """Galilean check: a uniform stream through a periodic box, walls above and below moving
+    with it, stays uniform (particles wrap, the remap reproduces constants, P stays flat)."""
+    for remap in ("mls2", "shepard"):
+        sc = scene("still_water", "domain.resolution=[20, 16]", "domain.periodic=[true, false]",
+                   "initial.velocity=uniform", "initial.amplitude=0.05",
+                   "domain.bottom_velocity=[0.05, 0.0]", "domain.top_velocity=[0.05, 0.0]",
+                   "time.velocity_scale=0.05", "time.end=1.0", f"method.remap={remap}")
+        summary, sim = run_scene(sc, None, device=device, progress=False)
+        assert summary.error is None
+        np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
+        assert np.ptp(sim.pressure()) < 1e-9
+
+
 def test_taylor_green_decay_and_convergence():
     """Decay rate 8 pi^2 nu within 6% at 64 x 64 (measured 4.3%; 1.3% at 100 x 100, see README);
     L2 error falls at order 1.4 or better from 32 to 64 (measured 1.65); the paper's settings
