@@ -1,4 +1,4 @@
-"""Command line: ``jellywarp run | report convergence | benchmark`` (also ``python -m jellywarp``).
+"""Command line: ``jellywarp run | plot | report convergence | benchmark`` (or ``python -m jellywarp``).
 
 Exit status: 0 done; 1 the simulation stopped (NaN, CFL past its limit; the file written so far
 stays readable); 2 a bad scene or bad arguments (nothing written); 3 a missing dependency.
@@ -45,6 +45,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="'all' or comma-separated remap/lambda pairs, e.g. mls2/lattice")
     conv.add_argument("--out", type=Path, default=Path("runs/convergence"))
 
+    plot = sub.add_parser("plot", help="PNG of a frame of run.h5: speed, streamlines, pressure")
+    plot.add_argument("run", type=Path, help="run.h5")
+    plot.add_argument("--frame", type=int, default=-1, help="frame index (default: the last)")
+    plot.add_argument("--out", type=Path, default=None, help="PNG path (default beside the run)")
+
     bench = sub.add_parser("benchmark", help="time per step split into neighbours, assembly, "
                            "solve and the rest")
     bench.add_argument("--scene", default=str(Path(__file__).resolve().parent.parent
@@ -63,6 +68,8 @@ def main(argv=None) -> int:
         if args.command == "report":
             from jellywarp.reports import convergence_report
             return convergence_report(args)
+        if args.command == "plot":
+            return _plot(args)
         if args.command == "benchmark":
             from jellywarp.reports import benchmark
             return benchmark(args)
@@ -115,6 +122,15 @@ def _run(args) -> int:
         print(f"against the {scene.validation.reference} reference: "
               + ", ".join(f"{k} {v:.4g}" for k, v in found.items()))
     return 1 if summary.error else 0
+
+
+def _plot(args) -> int:
+    if not args.run.is_file():
+        raise SceneError(f"{args.run}: no such file")
+    from jellywarp.plots import plot_frame
+    out = args.out or args.run.with_name(f"frame{args.frame}.png" if args.frame >= 0 else "last_frame.png")
+    print(f"wrote {plot_frame(args.run, out, args.frame)}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -63,3 +63,12 @@ def test_missing_umfpack_is_reported_not_replaced(monkeypatch):
 def test_unknown_solver_name_is_refused():
     with pytest.raises(SolverUnavailable, match="unknown pressure solver"):
         make_solver("magic")
+
+
+def test_plot_draws_a_frame(tmp_path, capsys):
+    assert main(["run", str(SCENES / "cavity.toml"), "--out", str(tmp_path), "--quiet",
+                 "--set", "domain.resolution=[12, 12]", "--set", "time.end=0.2"]) == 0
+    assert main(["plot", str(tmp_path / "run.h5"), "--out", str(tmp_path / "f.png")]) == 0
+    png = (tmp_path / "f.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    assert main(["plot", str(tmp_path / "missing.h5")]) == 2
