@@ -76,3 +76,9 @@ def test_cli_bad_override_exits_2(tmp_path, capsys):
                  "--out", str(out), "--quiet"]) == 2
     assert "fluid.viscosity" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_readme_lists_every_scene_key():
+    from jellywarp.scene import describe_keys
+    readme = (SCENES.parent / "README.md").read_text()
+    assert describe_keys() in readme, "README.md's key table is stale: paste describe_keys()"
