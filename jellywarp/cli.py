@@ -76,6 +76,10 @@ def main(argv=None) -> int:
     except SceneError as err:
         print(f"jellywarp: error: {err}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as err:
+        print(f"jellywarp: error: a dependency is missing ({err}); run ./setup.sh",
+              file=sys.stderr)
+        return 3
     except Exception as err:
         from jellywarp.solvers import SolverUnavailable
         if isinstance(err, SolverUnavailable):

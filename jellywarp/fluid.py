@@ -27,7 +27,7 @@ import warp.sparse as wps
 
 from jellywarp.domain import NodeGrid
 from jellywarp.kernels import fluid as K
-from jellywarp.scene import Scene
+from jellywarp.scene import Scene, ghost_layers, time_step
 from jellywarp.solvers import make_solver, relative_residual
 
 
@@ -63,41 +63,6 @@ def lattice_neighbour_count(radius: float) -> int:
     return int(np.count_nonzero((r < radius) & (r > 0)))
 
 
-def velocity_scale(scene: Scene) -> float:
-    """A velocity for the automatic time step [m/s]."""
-    if scene.time.velocity_scale > 0:
-        return scene.time.velocity_scale
-    d, f = scene.domain, scene.fluid
-    u = scene.initial.amplitude if scene.initial.velocity != "rest" else 0.0
-    for s in ("left", "right", "bottom", "top"):
-        u = max(u, float(np.hypot(*getattr(d, f"{s}_velocity"))))
-    force = float(np.hypot(*f.body_force))
-    if force > 0 and f.viscosity > 0:
-        walled = [d.size[a] for a in range(2) if not d.periodic[a]]
-        if walled:
-            u = max(u, force * min(walled) ** 2 / (8.0 * f.viscosity))
-    return u
-
-
-def choose_dt(scene: Scene) -> float:
-    """Time step [s]: the scene's, or min(cfl h / U, viscous_number h^2 / nu)."""
-    if scene.time.dt > 0:
-        return scene.time.dt
-    grid = node_grid(scene)
-    h = min(grid.spacing)
-    limits = []
-    u = velocity_scale(scene)
-    if u > 0:
-        limits.append(scene.time.cfl * h / u)
-    if scene.fluid.viscosity > 0:
-        limits.append(scene.time.viscous_number * h * h / scene.fluid.viscosity)
-    if not limits:
-        from jellywarp.scene import SceneError
-        raise SceneError("time.dt = 0.0: no velocity scale and no viscosity to choose a time "
-                         "step from; set time.dt or time.velocity_scale")
-    return min(limits)
-
-
 def initial_velocity(scene: Scene, x: np.ndarray) -> np.ndarray:
     """(N, 2) initial node velocities [m/s]."""
     if scene.initial.velocity == "taylor_green":
@@ -128,7 +93,7 @@ class FluidSimulation:
         self.re_max = m.max_radius_ratio * self.re_base
         self.remap_radius = m.remap_radius * self.h
         self.neighbour_target = lattice_neighbour_count(m.effective_radius)
-        layers = int(math.ceil(max(self.re_max, self.remap_radius) / self.h)) + 1
+        layers = ghost_layers(m)
         ghosts = self.grid.ghosts(layers)
         self.N, self.G = self.grid.num_nodes, len(ghosts.src)
         N, NG, dev = self.N, self.N + len(ghosts.src), self.device
@@ -177,7 +142,7 @@ class FluidSimulation:
         self.setup_timings["factor"] = time.perf_counter() - t2
         self.time = 0.0
         self.step_index = 0
-        self.dt = choose_dt(scene)
+        self.dt = time_step(scene)
 
     # ---------------------------------------------------------------------------- set-up
     def _launch(self, kernel, dim, inputs):

@@ -87,7 +87,7 @@ def convergence_report(args) -> int:
         if len(sel) >= 2:
             orders[(remap, lam)] = float(np.polyfit(np.log([r["h"] for r in sel]),
                                                     np.log([r["error"] for r in sel]), 1)[0])
-    nu = load_scene(args.scene, args.overrides).fluid.viscosity
+    nu = base.fluid.viscosity
     lines = [f"convergence of {base.name} ({metric}; reference {base.validation.reference}; "
              f"nu = {nu:g} m^2/s; device {args.device})",
              f"{'remap':8} {'lambda':10} {'grid':>9} {'steps':>6} {'wall s':>8} {metric:>10} "

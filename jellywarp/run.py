@@ -44,7 +44,7 @@ def step_count(scene: Scene, dt: float) -> tuple[int, float]:
     is shortened so that a whole number of steps fills each frame interval (frames fall on
     multiples of output.frame_interval)."""
     if scene.time.dt > 0:
-        return max(1, round(scene.time.end / dt)), dt
+        return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
     per_frame = math.ceil(scene.output.frame_interval / dt - 1e-9)
     dt = scene.output.frame_interval / per_frame
     return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
@@ -55,7 +55,9 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
     """Run ``scene`` to its end time. Writes ``out_dir/run.h5`` when ``out_dir`` is given.
 
     A SimulationError stops the loop; the frames written so far stay in the file and the error
-    is returned in the summary (``error``), with the file closed cleanly.
+    is returned in the summary (``error``). Whatever ends the loop (Ctrl-C included), the file is
+    closed with the steps run and the cause in its ``stopped`` attribute. The last state is
+    always written as a frame.
     """
     sim = FluidSimulation(scene, device)
     n_steps, sim.dt = step_count(scene, sim.dt)
@@ -73,9 +75,11 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
     def frame():
         writer.add_frame(sim.time, sim.nodes(), sim.velocity(), sim.pressure(), sim.active_nodes())
 
+    last_frame_time = None
     try:
         if writer:
             frame()
+            last_frame_time = sim.time
             next_frame += frame_dt
         for _ in range(n_steps):
             record = sim.step()
@@ -86,13 +90,22 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
                 writer.add_step(record)
                 if sim.time >= next_frame - 0.5 * sim.dt:
                     frame()
+                    last_frame_time = sim.time
                     next_frame += frame_dt
             if on_step:
                 on_step(sim, record)
             if bar:
                 bar.update(record.step, f"KE {record.kinetic_energy:.3e}")
+        if writer and last_frame_time != sim.time:
+            frame()
     except SimulationError as err:
         error = str(err)
+    except BaseException as err:
+        error = f"interrupted at step {sim.step_index}, t = {sim.time:.6g} s ({type(err).__name__})"
+        if writer:
+            writer.close(steps=sim.step_index, wall_time=time.perf_counter() - t0,
+                         max_solver_residual=worst["res"], stopped=error)
+        raise
     finally:
         if bar:
             bar.close()

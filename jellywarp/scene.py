@@ -8,6 +8,7 @@ message names the key, the value and what is allowed; the CLI turns it into exit
 import dataclasses
 import json
 import math
+import re
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -74,8 +75,9 @@ class Time:
     end: float = _key(1.0, "simulated time [s]", lo=0.0, lo_open=True)
     dt: float = _key(0.0, "fixed time step [s]; 0 chooses it from cfl and viscous_number", lo=0.0)
     cfl: float = _key(0.5, "CFL number for the automatic time step", lo=0.0, hi=1.0, lo_open=True)
-    viscous_number: float = _key(0.2, "nu dt / h^2 for the automatic time step", lo=0.0,
-                                 hi=0.5, lo_open=True)
+    viscous_number: float = _key(0.2, "nu dt / h^2 for the automatic time step (the explicit "
+                                 "viscous term is stable to about 0.45 with the lattice lambda, "
+                                 "0.34 with the continuum one)", lo=0.0, hi=0.3, lo_open=True)
     max_cfl: float = _key(1.0, "a step whose CFL number exceeds this stops the run", lo=0.0,
                           lo_open=True)
     velocity_scale: float = _key(0.0, "velocity for the automatic time step [m/s]; 0 takes the "
@@ -206,26 +208,83 @@ def check_scene(data: dict) -> Scene:
     """Build a Scene from a dict, then check what needs several keys at once."""
     scene = _build(Scene, data, "")
     d = scene.domain
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", scene.name) or scene.name.startswith("."):
+        raise SceneError(f"name = {_show(scene.name)}: use letters, digits, '_', '-' and '.' "
+                         "(it names the output folder)")
     if scene.initial.velocity == "taylor_green" and not all(d.periodic):
         raise SceneError('initial.velocity = "taylor_green" needs domain.periodic = [true, true]')
     if scene.initial.velocity == "uniform" and not d.periodic[0]:
         raise SceneError('initial.velocity = "uniform" needs domain.periodic = [true, ...]')
-    for axis, sides in ((0, ("left", "right")), (1, ("bottom", "top"))):
-        moving = [s for s in sides if any(getattr(d, f"{s}_velocity"))]
-        if d.periodic[axis] and moving:
-            raise SceneError(f"domain.{moving[0]}_velocity is set but that side is periodic")
+    hx, hy = (d.size[a] / d.resolution[a] for a in range(2))
+    if abs(hx - hy) > 1e-9 * max(hx, hy):
+        raise SceneError(f"domain.size = {list(d.size)} with domain.resolution = "
+                         f"{list(d.resolution)} gives cells of {hx:.4g} x {hy:.4g} m: the MPS "
+                         "operators need square cells (size[0] / resolution[0] = size[1] / "
+                         "resolution[1])")
+    layers = ghost_layers(scene.method)
     for axis, sides in ((0, ("left", "right")), (1, ("bottom", "top"))):
         for s in sides:
-            if getattr(d, f"{s}_velocity")[axis] != 0.0:
-                raise SceneError(f"domain.{s}_velocity = {list(getattr(d, f'{s}_velocity'))}: "
-                                 "a wall may move only along itself")
-    for axis, name in ((0, "x"), (1, "y")):
+            v = getattr(d, f"{s}_velocity")
+            if any(v) and d.periodic[axis]:
+                raise SceneError(f"domain.{s}_velocity is set but that side is periodic")
+            if v[axis] != 0.0:
+                raise SceneError(f"domain.{s}_velocity = {list(v)}: a wall may move only along "
+                                 "itself")
+        if not d.periodic[axis] and d.resolution[axis] < layers:
+            raise SceneError(f"domain.resolution[{axis}] = {d.resolution[axis]}: a walled axis "
+                             f"needs at least {layers} nodes with these method radii (the ghost "
+                             "layers mirror that many)")
         if scene.fluid.body_force[axis] != 0.0 and not d.periodic[axis]:
+            name = "xy"[axis]
             raise SceneError(f"fluid.body_force = {list(scene.fluid.body_force)}: a force along "
                              f"{name} needs domain.periodic along {name} (walls normal to a body "
                              "force would need a hydrostatic pressure condition, not modelled; "
                              "in a closed box it only adds a hydrostatic pressure)")
+    time_step(scene)
     return scene
+
+
+def ghost_layers(method: Method) -> int:
+    """Rings of ghost points around the box: the widest radius in spacings, plus one."""
+    return int(math.ceil(max(method.effective_radius * method.max_radius_ratio,
+                             method.remap_radius) - 1e-9)) + 1
+
+
+def velocity_scale(scene: Scene) -> float:
+    """A velocity for the automatic time step [m/s]."""
+    if scene.time.velocity_scale > 0:
+        return scene.time.velocity_scale
+    d, f = scene.domain, scene.fluid
+    u = 0.0
+    if scene.initial.velocity == "taylor_green":
+        u = scene.initial.amplitude * max(1.0, d.size[1] / d.size[0])
+    elif scene.initial.velocity == "uniform":
+        u = scene.initial.amplitude
+    for s in ("left", "right", "bottom", "top"):
+        u = max(u, math.hypot(*getattr(d, f"{s}_velocity")))
+    force = math.hypot(*f.body_force)
+    walled = [d.size[a] for a in range(2) if not d.periodic[a]]
+    if force > 0 and f.viscosity > 0 and walled:
+        u = max(u, force * min(walled) ** 2 / (8.0 * f.viscosity))
+    return u
+
+
+def time_step(scene: Scene) -> float:
+    """Time step [s]: time.dt, or min(cfl h / U, viscous_number h^2 / nu) with U from
+    :func:`velocity_scale`."""
+    if scene.time.dt > 0:
+        return scene.time.dt
+    h = scene.domain.size[0] / scene.domain.resolution[0]
+    limits = []
+    u = velocity_scale(scene)
+    if u > 0:
+        limits.append(scene.time.cfl * h / u)
+    if scene.fluid.viscosity > 0:
+        limits.append(scene.time.viscous_number * h * h / scene.fluid.viscosity)
+    if not limits:
+        raise SceneError("time.dt = 0.0: no velocity scale and no viscosity to choose a time "
+                         "step from; set time.dt or time.velocity_scale")
+    return min(limits)
 
 
 def scene_to_toml(scene: Scene) -> str:

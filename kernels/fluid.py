@@ -322,25 +322,21 @@ def projection(x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64),
 def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d), dt: wp.float64,
                   lo: wp.vec2d, hi: wp.vec2d, periodic_x: int, periodic_y: int,
                   x_new: wp.array(dtype=wp.vec2d), u_new: wp.array(dtype=wp.vec2d)):
-    """Move real particles by dt u [m]; a wall is an elastic reflector, a periodic side wraps.
+    """Move real particles by dt u [m]; a wall is an elastic reflector (sec. 4).
 
     A particle that crosses a wall is reflected back across it and its normal velocity is
-    reversed (elastic collision, sec. 4); the no-slip condition is held by the ghost velocities.
+    reversed (elastic collision); the no-slip condition is held by the ghost velocities. Across
+    a periodic side a particle is not wrapped: the moved particles feed only the remap, and their
+    periodic ghost images (built from these positions) already cover the other side.
     """
     i = wp.tid()
     p = x[i] + u[i] * dt
     v = u[i]
     for a in range(2):
-        length = hi[a] - lo[a]
         periodic = periodic_x
         if a == 1:
             periodic = periodic_y
-        if periodic == 1:
-            if p[a] < lo[a]:
-                p[a] = p[a] + length
-            if p[a] >= hi[a]:
-                p[a] = p[a] - length
-        else:
+        if periodic == 0:
             if p[a] < lo[a]:
                 p[a] = TWO * lo[a] - p[a]
                 v[a] = -v[a]

@@ -47,7 +47,7 @@ def test_pressure_matrix_is_the_laplacian_kernel():
     (ghost values filled by the Neumann and periodic rules); its rows sum to zero."""
     import warp as wp
     from jellywarp.kernels import fluid as K
-    sim = FluidSimulation(scene("poiseuille", "domain.resolution=[8, 12]"), "cpu")
+    sim = FluidSimulation(scene("poiseuille", "domain.resolution=[6, 12]"), "cpu")
     lap = sim.laplacian_matrix
     np.testing.assert_allclose(lap @ np.ones(sim.N), 0.0, atol=1e-9 * abs(lap).max())
     x = sim.nodes()
@@ -79,7 +79,8 @@ def test_uniform_stream_stays_uniform(device):
     """Galilean check: a uniform stream through a periodic box, walls above and below moving
     with it, stays uniform (particles wrap, the remap reproduces constants, P stays flat)."""
     for remap in ("mls2", "shepard"):
-        sc = scene("still_water", "domain.resolution=[20, 16]", "domain.periodic=[true, false]",
+        sc = scene("still_water", "domain.resolution=[20, 16]", "domain.size=[0.25, 0.2]",
+                   "domain.periodic=[true, false]",
                    "initial.velocity=uniform", "initial.amplitude=0.05",
                    "domain.bottom_velocity=[0.05, 0.0]", "domain.top_velocity=[0.05, 0.0]",
                    "time.velocity_scale=0.05", "time.end=1.0", f"method.remap={remap}")
@@ -87,6 +88,23 @@ def test_uniform_stream_stays_uniform(device):
         assert summary.error is None
         np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
         assert np.ptp(sim.pressure()) < 1e-9
+
+
+def test_periodic_sides_carry_a_field_like_the_interior():
+    """A transverse wave v = A sin(2 pi x) carried by u = 1 across a periodic side at CFL 0.7:
+    the remap at the side columns is as accurate as inside (no hole in the periodic images)."""
+    sc = scene("still_water", "domain.size=[1.0, 0.5]", "domain.resolution=[32, 16]",
+               "domain.periodic=[true, true]", "initial.velocity=uniform", "initial.amplitude=1.0",
+               "fluid.viscosity=0.0", "time.dt=0.021875", "time.end=1.0")
+    sim = FluidSimulation(sc, "cpu")
+    x = sim.nodes()
+    u = np.stack([np.ones(sim.N), 0.01 * np.sin(2 * np.pi * x[:, 0])], axis=1)
+    sim.u.assign(np.concatenate([u, np.zeros((sim.G, 2))]))
+    sim.step()
+    err = np.abs(sim.velocity()[:, 1] - 0.01 * np.sin(2 * np.pi * (x[:, 0] - sim.dt)))
+    column = np.arange(sim.N) % 32
+    side = (column == 0) | (column == 31)
+    assert err[side].max() < 2.0 * err[~side].max(), (err[side].max(), err[~side].max())
 
 
 def test_taylor_green_decay_and_convergence():

@@ -231,7 +231,7 @@ def test_remap_mls2_is_exact_for_quadratics_and_shepard_is_not(device, rng):
     np.testing.assert_allclose(const, 1.0, rtol=1e-14)
 
 
-def test_advect_reflects_at_walls_and_wraps_periodic_sides(device):
+def test_advect_reflects_at_walls_and_leaves_periodic_sides_to_the_images(device):
     x = np.array([[0.05, 0.5], [0.95, 0.5], [0.5, 0.02], [0.5, 0.97]])
     u = np.array([[-0.1, 0.0], [0.1, 0.0], [0.0, -0.04], [0.0, 0.05]])
     xd = wp.array(x, dtype=wp.vec2d, device=device)
@@ -240,7 +240,7 @@ def test_advect_reflects_at_walls_and_wraps_periodic_sides(device):
     un = wp.zeros(4, dtype=wp.vec2d, device=device)
     wp.launch(K.advect_in_box, 4, [xd, ud, 1.0, wp.vec2d(0.0, 0.0), wp.vec2d(1.0, 1.0), 1, 0,
                                    xn, un], device=device)
-    np.testing.assert_allclose(xn.numpy(), [[0.95, 0.5], [0.05, 0.5], [0.5, 0.02], [0.5, 0.98]],
+    np.testing.assert_allclose(xn.numpy(), [[-0.05, 0.5], [1.05, 0.5], [0.5, 0.02], [0.5, 0.98]],
                                atol=1e-14)
     np.testing.assert_allclose(un.numpy(), [[-0.1, 0], [0.1, 0], [0, 0.04], [0, -0.05]],
                                atol=1e-14)

@@ -19,9 +19,9 @@ def test_shipped_scenes_load_and_round_trip(name, tmp_path):
 
 
 def test_override_any_key():
-    scene = load_scene(SCENES / "cavity.toml", ["domain.resolution=[12, 16]", "method.remap=shepard",
+    scene = load_scene(SCENES / "cavity.toml", ["domain.resolution=[12, 16]", "domain.size=[0.75, 1.0]", "method.remap=shepard",
                                                 "fluid.viscosity=0.0025", "time.cfl=0.25"])
-    assert scene.domain.resolution == (12, 16)
+    assert scene.domain.resolution == (12, 16) and scene.domain.size == (0.75, 1.0)
     assert scene.method.remap == "shepard"
     assert scene.fluid.viscosity == 0.0025 and scene.time.cfl == 0.25
 
@@ -39,6 +39,11 @@ def test_override_any_key():
     ({"fluid": {"body_force": [0.0, -9.81]}}, ["fluid.body_force", "periodic along y"]),
     ({"domain": {"top_velocity": [0.0, 1.0]}}, ["top_velocity", "along itself"]),
     ({"colour": "blue"}, ["unknown key colour"]),
+    ({"domain": {"resolution": [32, 16]}}, ["square cells", "domain.resolution"]),
+    ({"domain": {"resolution": [4, 4]}}, ["domain.resolution[0] = 4", "at least 5"]),
+    ({"time": {"viscous_number": 0.45}}, ["time.viscous_number", "<= 0.3"]),
+    ({"name": "../elsewhere"}, ["name", "output folder"]),
+    ({"fluid": {"viscosity": 0.0}}, ["time.dt", "time.velocity_scale"]),
 ])
 def test_bad_values_name_the_key_and_the_allowed_range(data, words):
     with pytest.raises(SceneError) as err:
