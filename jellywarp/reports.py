@@ -92,12 +92,16 @@ def convergence_report(args) -> int:
              f"nu = {nu:g} m^2/s; device {args.device})",
              f"{'remap':8} {'lambda':10} {'grid':>9} {'steps':>6} {'wall s':>8} {metric:>10} "
              f"{'nu_eff/nu':>10} {'decay err':>10} {'div ratio':>9} {'order':>6}"]
+    def num(v, fmt, width):
+        return f"{v:{fmt}}".rjust(width) if np.isfinite(v) else "-".rjust(width)
+
     for r in rows:
         order = orders.get((r["remap"], r["laplacian_lambda"]), float("nan"))
         lines.append(f"{r['remap']:8} {r['laplacian_lambda']:10} {r['nx']:>4}x{r['ny']:<4} "
                      f"{r['steps']:>6} {r['wall_time']:>8.1f} {r['error']:>10.4g} "
-                     f"{r['nu_effective'] / nu:>10.3f} {100 * r['decay_error']:>9.2f}% "
-                     f"{r['divergence_ratio']:>9.3f} {order:>6.2f}")
+                     f"{num(r['nu_effective'] / nu, '.3f', 10)} "
+                     f"{num(100 * r['decay_error'], '.2f', 9)}% "
+                     f"{num(r['divergence_ratio'], '.3f', 9)} {num(order, '.2f', 6)}")
     lines.append("nu_eff/nu: effective over set viscosity (from the decay rate or the fitted "
                  "profile); div ratio: median over steps of max|div u**| / max|div u*|; order: "
                  "slope of log error against log h")
