@@ -52,8 +52,8 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("benchmark", help="time per step split into neighbours, assembly, "
                            "solve and the rest")
-    bench.add_argument("--scene", default=str(Path(__file__).resolve().parent.parent
-                                              / "scenes" / "cavity.toml"))
+    bench.add_argument("--scene", default="scenes/cavity.toml",
+                       help="scene to time (default scenes/cavity.toml, from the repository root)")
     bench.add_argument("--device", type=_device, default="cpu")
     bench.add_argument("--sizes", default="50,100,200")
     bench.add_argument("--steps", type=int, default=50)
