@@ -1,0 +1,102 @@
+"""The bell's cross-section (paper sec. 3): two hemi-ellipse curves joined at the margins.
+
+The exumbrella (outer curve) has semi-axes (a, b) = (diameter / 2, height); the subumbrella
+(inner curve) has (a - t, b - t), t the thickness; both are centred on the axis at the level of
+the margin, the opening facing -y. The closed contour runs counter-clockwise: outer curve from
+the right margin over the apex to the left margin, the left margin edge, the inner curve back,
+the right margin edge. Everything here is NumPy, in metres, in the bell's own frame (margin
+centre at the origin).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class BellError(ValueError):
+    """A bell that cannot exist; the message names the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class BellShape:
+    diameter: float   # m, across the margin of the exumbrella
+    height: float     # m, margin to apex of the exumbrella
+    thickness: float  # m, exumbrella to subumbrella
+    nodes: int = 40   # nodes of the closed piecewise-linear contour
+
+    def check(self) -> None:
+        if self.diameter <= 0 or self.height <= 0 or self.thickness <= 0:
+            raise BellError(f"bell.diameter, bell.height and bell.thickness must be positive "
+                            f"(got {self.diameter}, {self.height}, {self.thickness})")
+        if self.thickness >= min(self.height, self.diameter / 2):
+            raise BellError(f"bell.thickness = {self.thickness}: must be below bell.height = "
+                            f"{self.height} and below half of bell.diameter = {self.diameter}")
+        if self.nodes < 8:
+            raise BellError(f"bell.nodes = {self.nodes}: at least 8 nodes are needed")
+
+
+def rest_contour(shape: BellShape, samples: int = 2000) -> np.ndarray:
+    """The closed rest contour, resampled evenly to ``shape.nodes`` points, (M, 2) [m], CCW."""
+    shape.check()
+    a, b, t = shape.diameter / 2, shape.height, shape.thickness
+    theta = np.linspace(0.0, np.pi, samples)
+    outer = np.stack([a * np.cos(theta), b * np.sin(theta)], axis=1)
+    inner = np.stack([(a - t) * np.cos(theta[::-1]), (b - t) * np.sin(theta[::-1])], axis=1)
+    dense = np.concatenate([outer, inner])
+    return resample_polyline(dense, shape.nodes)
+
+
+def polygon_area(p: np.ndarray) -> float:
+    """Signed area of a closed polygon (M, 2) [m^2], positive when counter-clockwise."""
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def resample_polyline(p: np.ndarray, n: int) -> np.ndarray:
+    """n points evenly spaced by arc length along the closed polyline p (M, 2), from p[0]."""
+    closed = np.vstack([p, p[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    target = np.arange(n) * s[-1] / n
+    return np.stack([np.interp(target, s, closed[:, k]) for k in range(2)], axis=1)
+
+
+def cardinal_spline(p: np.ndarray, samples_per_segment: int = 16,
+                    tension: float = 0.0) -> np.ndarray:
+    """A closed cardinal spline through the points p (M, 2), densely sampled (sec. 6, step 3).
+
+    Tension 0 is the Catmull-Rom spline: tangents (p[i+1] - p[i-1]) (1 - tension) / 2.
+    Returns (M * samples_per_segment, 2), the curve starting at p[0].
+    """
+    m = (1.0 - tension) / 2.0 * (np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0))
+    u = np.arange(samples_per_segment) / samples_per_segment
+    h00 = 2 * u**3 - 3 * u**2 + 1
+    h10 = u**3 - 2 * u**2 + u
+    h01 = -2 * u**3 + 3 * u**2
+    h11 = u**3 - u**2
+    p1, m1 = np.roll(p, -1, axis=0), np.roll(m, -1, axis=0)
+    curve = (h00[None, :, None] * p[:, None] + h10[None, :, None] * m[:, None]
+             + h01[None, :, None] * p1[:, None] + h11[None, :, None] * m1[:, None])
+    return curve.reshape(-1, 2)
+
+
+def resample_contour(p: np.ndarray, n: int | None = None) -> np.ndarray:
+    """Fit a cardinal spline through the displaced nodes and resample it evenly (sec. 6, step 3)."""
+    return resample_polyline(cardinal_spline(p), len(p) if n is None else n)
+
+
+def outward_normals(p: np.ndarray) -> np.ndarray:
+    """Unit normals of a CCW closed contour at its nodes, pointing out of the body (into water)."""
+    tangent = np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0)
+    normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    return normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+
+def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
+    """Offset the contour along its normals so it encloses ``area`` again (the mesoglea is
+    incompressible): a uniform offset d changes the area by about d * perimeter."""
+    q = p.copy()
+    for _ in range(iterations):
+        perimeter = float(np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1).sum())
+        q = q + outward_normals(q) * ((area - polygon_area(q)) / perimeter)
+    return q
