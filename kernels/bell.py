@@ -1,0 +1,99 @@
+"""Warp kernels of the bell's geometry against the node grid (paper sec. 4; DESIGN.md, step 8).
+
+The contour is a closed polygon of M vertices (float64 ``vec2d``, counter-clockwise), edge k
+running from vertex k to vertex (k + 1) mod M. These kernels only classify and prune; they
+allocate nothing and import nothing of jellywarp.
+"""
+
+import warp as wp
+
+ZERO = wp.constant(wp.float64(0.0))
+ONE = wp.constant(wp.float64(1.0))
+
+
+@wp.func
+def distance_to_segment(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d) -> wp.float64:
+    """Euclidean distance [m] from p to the segment ab."""
+    ab = b - a
+    t = wp.dot(p - a, ab) / wp.max(wp.dot(ab, ab), wp.float64(1.0e-300))
+    t = wp.clamp(t, ZERO, ONE)
+    return wp.length(p - (a + ab * t))
+
+
+@wp.func
+def cross2(a: wp.vec2d, b: wp.vec2d) -> wp.float64:
+    return a[0] * b[1] - a[1] * b[0]
+
+
+@wp.func
+def segments_cross(p: wp.vec2d, q: wp.vec2d, a: wp.vec2d, b: wp.vec2d) -> bool:
+    """True when the closed segments pq and ab intersect (touching counts)."""
+    d1 = cross2(b - a, p - a)
+    d2 = cross2(b - a, q - a)
+    d3 = cross2(q - p, a - p)
+    d4 = cross2(q - p, b - p)
+    if ((d1 > ZERO and d2 < ZERO) or (d1 < ZERO and d2 > ZERO)) and (
+            (d3 > ZERO and d4 < ZERO) or (d3 < ZERO and d4 > ZERO)):
+        return True
+    # collinear or touching cases: an end point on the other segment
+    if d1 == ZERO and distance_to_segment(p, a, b) == ZERO:
+        return True
+    if d2 == ZERO and distance_to_segment(q, a, b) == ZERO:
+        return True
+    if d3 == ZERO and distance_to_segment(a, p, q) == ZERO:
+        return True
+    if d4 == ZERO and distance_to_segment(b, p, q) == ZERO:
+        return True
+    return False
+
+
+@wp.kernel
+def classify_nodes(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp.vec2d),
+                   margin: wp.float64, active: wp.array(dtype=wp.int32),
+                   distance: wp.array(dtype=wp.float64)):
+    """Node i is fluid (active = 1) unless it lies inside the contour (winding number != 0) or
+    within ``margin`` [m] of it (MPS operators are singular for close pairs); ``distance`` is
+    the distance to the contour [m]."""
+    i = wp.tid()
+    p = x[i]
+    m = contour.shape[0]
+    winding = int(0)
+    dmin = wp.float64(1.0e300)
+    for k in range(m):
+        a = contour[k]
+        b = contour[(k + 1) % m]
+        dmin = wp.min(dmin, distance_to_segment(p, a, b))
+        if a[1] <= p[1]:
+            if b[1] > p[1] and cross2(b - a, p - a) > ZERO:
+                winding += 1
+        elif b[1] <= p[1] and cross2(b - a, p - a) < ZERO:
+            winding -= 1
+    distance[i] = dmin
+    if winding != 0 or dmin < margin:
+        active[i] = 0
+    else:
+        active[i] = 1
+
+
+@wp.kernel
+def prune_crossing_pairs(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp.vec2d),
+                         reach: wp.float64, distance: wp.array(dtype=wp.float64),
+                         nbr: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+    """Drop from node i's neighbour list every j whose segment x_i x_j crosses the contour, so
+    no operator pair reaches through the bell. Nodes farther than ``reach`` [m] (at least the
+    largest r_e) from the contour cannot have such a pair and are skipped. Order is kept."""
+    i = wp.tid()
+    if distance[i] > reach:
+        return
+    m = contour.shape[0]
+    kept = int(0)
+    for k in range(count[i]):
+        j = nbr[i, k]
+        crosses = bool(False)
+        for e in range(m):
+            if segments_cross(x[i], x[j], contour[e], contour[(e + 1) % m]):
+                crosses = True
+        if not crosses:
+            nbr[i, kept] = j
+            kept += 1
+    count[i] = wp.int32(kept)

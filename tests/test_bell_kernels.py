@@ -1,0 +1,84 @@
+"""Bell geometry kernels against brute-force NumPy (point in polygon, distance, crossing pairs)."""
+
+import numpy as np
+import warp as wp
+from matplotlib.path import Path as MplPath
+
+from jellywarp.bell import BellShape, rest_contour
+from jellywarp.kernels import bell as KB
+from jellywarp.kernels import fluid as K
+
+
+def _grid(n, lo, hi):
+    s = np.linspace(lo, hi, n)
+    gx, gy = np.meshgrid(s, s)
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = np.clip(((p[:, None, :] - a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0, 1)
+    return np.linalg.norm(p[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
+
+
+def _crosses(p, q, a, b):
+    """Does segment pq meet any edge ab (touching counts: a pair through a vertex is cut too)?"""
+    def orient(u, v, w):
+        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1])
+                       - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
+    o1, o2, o3, o4 = orient(a, b, p), orient(a, b, q), orient(p, q, a), orient(p, q, b)
+    proper = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    collinear = (o1 == 0) & (o2 == 0)
+    lo = np.maximum(np.minimum(a, b), np.minimum(p, q))
+    hi = np.minimum(np.maximum(a, b), np.maximum(p, q))
+    overlap = np.all(lo <= hi, axis=-1)
+    return bool(np.any(proper & (~collinear | overlap)))
+
+
+def test_classify_nodes_matches_point_in_polygon_and_distance(device):
+    contour = rest_contour(BellShape(0.10, 0.03, 0.008, nodes=40)) + [0.1, 0.08]
+    x = _grid(60, 0.0, 0.2) + 1e-7   # off the vertices
+    margin = 0.3 * 0.2 / 60
+    active = wp.zeros(len(x), dtype=wp.int32, device=device)
+    dist = wp.zeros(len(x), dtype=wp.float64, device=device)
+    wp.launch(KB.classify_nodes, len(x), [wp.array(x, dtype=wp.vec2d, device=device),
+                                          wp.array(contour, dtype=wp.vec2d, device=device),
+                                          margin, active, dist], device=device)
+    inside = MplPath(contour).contains_points(x)
+    d_ref = _segment_distance(x, contour, np.roll(contour, -1, axis=0))
+    np.testing.assert_allclose(dist.numpy(), d_ref, rtol=1e-12, atol=1e-15)
+    expected = ~inside & (d_ref >= margin)
+    assert inside.sum() > 20
+    np.testing.assert_array_equal(active.numpy().astype(bool), expected)
+
+
+def test_no_neighbour_pair_crosses_the_bell_after_pruning(device):
+    h = 0.2 / 60
+    contour = rest_contour(BellShape(0.10, 0.03, 0.008, nodes=40)) + [0.1, 0.08]
+    pts = _grid(60, h / 2, 0.2 - h / 2)
+    n = len(pts)
+    x = wp.array(pts, dtype=wp.vec2d, device=device)
+    gp = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(K.to_grid_points, n, [x, gp], device=device)
+    grid = wp.HashGrid(64, 64, 1, device=device)
+    grid.build(gp, radius=float(2.1 * h))
+    re = wp.full(n, 2.1 * h, dtype=wp.float64, device=device)
+    nbr = wp.zeros((n, 32), dtype=wp.int32, device=device)
+    count = wp.zeros(n, dtype=wp.int32, device=device)
+    overflow = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.launch(K.find_neighbours, n, [grid.id, gp, x, re, nbr, count, overflow], device=device)
+    before = [set(r[:c]) for r, c in zip(nbr.numpy(), count.numpy())]
+    active = wp.zeros(n, dtype=wp.int32, device=device)
+    dist = wp.zeros(n, dtype=wp.float64, device=device)
+    c = wp.array(contour, dtype=wp.vec2d, device=device)
+    wp.launch(KB.classify_nodes, n, [x, c, 0.0, active, dist], device=device)
+    wp.launch(KB.prune_crossing_pairs, n, [x, c, 2.2 * h, dist, nbr, count], device=device)
+    after = [set(r[:k]) for r, k in zip(nbr.numpy(), count.numpy())]
+    a, b = contour, np.roll(contour, -1, axis=0)
+    dropped = 0
+    for i in range(n):
+        for j in before[i]:
+            crosses = _crosses(pts[i], pts[j], a, b)
+            assert (j in after[i]) == (not crosses), (i, j)
+            dropped += crosses
+    assert dropped > 100
