@@ -83,6 +83,7 @@ class FluidSimulation:
         self.profile = profile
         self.timings = {"neighbours": 0.0, "assembly": 0.0, "solve": 0.0, "rest": 0.0}
         self.setup_timings = {}
+        self.solver = make_solver(scene.solver.name)  # a missing backend stops before any work
         t0 = time.perf_counter()
         m, f = scene.method, scene.fluid
         self.grid = node_grid(scene)
@@ -127,7 +128,7 @@ class FluidSimulation:
         self.p_host = wp.zeros(N, dtype=wp.float64, device="cpu", pinned=pinned)
         self.grid_points = wp.zeros(NG, dtype=wp.vec3, device=dev)
         self.moved_points = wp.zeros(NG, dtype=wp.vec3, device=dev)
-        dims = (max(8, min(256, self.grid.nx + 2 * layers)), max(8, min(256, self.grid.ny + 2 * layers)), 1)
+        dims = tuple(max(8, min(256, n + 2 * layers)) for n in (self.grid.nx, self.grid.ny)) + (1,)
         self.node_hash = wp.HashGrid(*dims, device=dev)
         self.moved_hash = wp.HashGrid(*dims, device=dev)
 
@@ -137,7 +138,6 @@ class FluidSimulation:
         self.matrix = self.assemble_pressure_matrix()
         self.setup_timings["assembly"] = time.perf_counter() - t1
         t2 = time.perf_counter()
-        self.solver = make_solver(scene.solver.name)
         self.solver.factor(self.matrix)
         self.setup_timings["factor"] = time.perf_counter() - t2
         self.time = 0.0
