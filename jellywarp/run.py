@@ -8,7 +8,7 @@ from pathlib import Path
 from jellywarp.fluid import FluidSimulation, SimulationError
 from jellywarp.output import RunWriter
 from jellywarp.progress import Progress
-from jellywarp.scene import Scene
+from jellywarp.scene import Scene, SceneError
 
 
 @dataclass
@@ -59,6 +59,10 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
     closed with the steps run and the cause in its ``stopped`` attribute. The last state is
     always written as a frame.
     """
+    if scene.bell is not None:
+        raise SceneError("[bell]: the bell's geometry, deformation and gait are read and checked, "
+                         "but its coupling to the fluid is not built yet; remove [bell] to run "
+                         "the fluid alone")
     sim = FluidSimulation(scene, device)
     n_steps, sim.dt = step_count(scene, sim.dt)
     writer = None

@@ -14,6 +14,8 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 
 class SceneError(ValueError):
     """A scene that cannot be run; the message says which key and what is allowed."""
@@ -98,6 +100,23 @@ class Validation:
 
 
 @dataclass(frozen=True)
+class Bell:
+    diameter: float = _key(0.10, "exumbrella diameter across the margin [m]", lo=0.0, lo_open=True)
+    height: float = _key(0.03, "exumbrella height, margin to apex [m]", lo=0.0, lo_open=True)
+    thickness: float = _key(0.008, "bell thickness, exumbrella to subumbrella [m]", lo=0.0,
+                            lo_open=True)
+    nodes: int = _key(40, "nodes of the closed contour", lo=8, hi=4096)
+    position: tuple[float, float] = _key((0.1, 0.06), "margin centre in the box at rest [m]")
+    t_cont: float = _key(0.39, "contraction time [s]", lo=0.0, lo_open=True)
+    t_exp: float = _key(0.61, "expansion time [s]", lo=0.0, lo_open=True)
+    rest_controls: tuple[tuple[float, float], ...] = _key(
+        ((0.05, 0.0), (-0.05, 0.0)), "control points q_i at rest, in the bell frame (margin "
+        "centre at the origin) [m]")
+    contracted_controls: tuple[tuple[float, float], ...] = _key(
+        ((0.035, 0.012), (-0.035, 0.012)), "the same points d_i at full contraction [m]")
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str = _key("scene", "a name for the run")
     domain: Domain = field(default_factory=Domain)
@@ -108,11 +127,18 @@ class Scene:
     time: Time = field(default_factory=Time)
     output: Output = field(default_factory=Output)
     validation: Validation = field(default_factory=Validation)
+    bell: Bell | None = field(default=None, metadata=dict(
+        doc="the jellyfish; a scene without [bell] is fluid only"))
 
 
 def _check_value(name: str, value, typ, meta):
     """Convert and check one value against its annotated type and allowed range."""
     origin = typing.get_origin(typ)
+    if origin is tuple and typing.get_args(typ)[-1] is Ellipsis:
+        item = typing.get_args(typ)[0]
+        if not isinstance(value, (list, tuple)) or not value:
+            raise SceneError(f"{name} = {_show(value)}: expected a non-empty list")
+        return tuple(_check_value(f"{name}[{k}]", v, item, meta) for k, v in enumerate(value))
     if origin is tuple:
         args = typing.get_args(typ)
         if not isinstance(value, (list, tuple)) or len(value) != len(args):
@@ -151,6 +177,14 @@ def _show(value) -> str:
     return json.dumps(value) if isinstance(value, (str, bool)) else repr(value)
 
 
+def _section_type(typ):
+    """``Bell | None`` -> Bell; any other annotation unchanged."""
+    args = [a for a in typing.get_args(typ) if a is not type(None)]
+    if len(args) == 1 and dataclasses.is_dataclass(args[0]):
+        return args[0]
+    return typ
+
+
 def _build(cls, data: dict, prefix: str):
     if not isinstance(data, dict):
         raise SceneError(f"[{prefix}] must be a table, got {_show(data)}")
@@ -164,7 +198,7 @@ def _build(cls, data: dict, prefix: str):
     kwargs = {}
     for key, value in data.items():
         name = f"{prefix}.{key}" if prefix else key
-        typ = hints[key]
+        typ = _section_type(hints[key])
         if dataclasses.is_dataclass(typ):
             kwargs[key] = _build(typ, value, name)
         else:
@@ -240,8 +274,32 @@ def check_scene(data: dict) -> Scene:
                              f"{name} needs domain.periodic along {name} (walls normal to a body "
                              "force would need a hydrostatic pressure condition, not modelled; "
                              "in a closed box it only adds a hydrostatic pressure)")
+    if scene.bell is not None:
+        _check_bell(scene)
     time_step(scene)
     return scene
+
+
+def _check_bell(scene: Scene) -> None:
+    """The bell can exist, its control points pair up, and it fits the box with room to move."""
+    from jellywarp.bell import BellError, BellShape, rest_contour
+    b, d = scene.bell, scene.domain
+    if len(b.rest_controls) != len(b.contracted_controls):
+        raise SceneError(f"bell.rest_controls has {len(b.rest_controls)} points and "
+                         f"bell.contracted_controls {len(b.contracted_controls)}: they must pair up")
+    try:
+        contour = rest_contour(BellShape(b.diameter, b.height, b.thickness, b.nodes))
+    except BellError as err:
+        raise SceneError(str(err)) from None
+    points = np.vstack([contour, b.contracted_controls]) + b.position
+    h = d.size[0] / d.resolution[0]
+    room = ghost_layers(scene.method) * h
+    lo, hi = np.array(d.origin) + room, np.array(d.origin) + np.array(d.size) - room
+    if np.any(points.min(axis=0) < lo) or np.any(points.max(axis=0) > hi):
+        raise SceneError(f"bell.position = {list(b.position)}: the bell (x {points[:, 0].min():.4g}"
+                         f" to {points[:, 0].max():.4g}, y {points[:, 1].min():.4g} to "
+                         f"{points[:, 1].max():.4g} m) does not fit the box with {room:.3g} m to "
+                         "spare on each side")
 
 
 def ghost_layers(method: Method) -> int:
@@ -313,11 +371,14 @@ def _toml_value(v) -> str:
 def describe_keys() -> str:
     """Markdown table of every scene key, its default and its meaning (for the README)."""
     rows = ["| key | default | meaning |", "| --- | --- | --- |"]
+    hints = typing.get_type_hints(Scene)
     for f in dataclasses.fields(Scene):
-        section = f.default_factory() if f.default_factory is not dataclasses.MISSING else None
-        if section is None:
+        section = _section_type(hints[f.name])
+        if not dataclasses.is_dataclass(section):
             rows.append(f"| `{f.name}` | `{_toml_value(f.default)}` | {f.metadata['doc']} |")
             continue
+        if f.default is None:
+            rows.append(f"| `[{f.name}]` | absent | {f.metadata['doc']} |")
         for sub in dataclasses.fields(section):
             rows.append(f"| `{f.name}.{sub.name}` | `{_toml_value(sub.default)}` | "
                         f"{sub.metadata['doc']} |")

@@ -87,3 +87,40 @@ def test_readme_lists_every_scene_key():
     from jellywarp.scene import describe_keys
     readme = (SCENES.parent / "README.md").read_text()
     assert describe_keys() in readme, "README.md's key table is stale: paste describe_keys()"
+
+
+BOX = {"domain": {"size": [0.2, 0.2], "resolution": [100, 100]}}
+
+
+def test_bell_section_round_trips_and_defaults():
+    from jellywarp.scene import Bell
+    scene = check_scene({**BOX, "bell": {"t_cont": 0.3}})
+    assert scene.bell == Bell(t_cont=0.3)
+    import tomllib
+    assert check_scene(tomllib.loads(scene_to_toml(scene))) == scene
+    assert check_scene(BOX).bell is None
+
+
+@pytest.mark.parametrize("bell, words", [
+    ({"thickness": 0.05}, ["bell.thickness = 0.05", "below bell.height"]),
+    ({"nodes": 6}, ["bell.nodes", ">= 8"]),
+    ({"position": [0.1, 0.005]}, ["bell.position", "does not fit the box"]),
+    ({"position": [0.03, 0.1]}, ["bell.position", "does not fit the box"]),
+    ({"rest_controls": [[0.05, 0.0]]}, ["bell.rest_controls has 1", "pair up"]),
+    ({"rest_controls": [[1, 2, 3]]}, ["bell.rest_controls[0]", "list of 2"]),
+    ({"rest_controls": []}, ["bell.rest_controls", "non-empty"]),
+    ({"t_cont": 0.0}, ["bell.t_cont", "> 0.0"]),
+])
+def test_impossible_bells_are_refused_with_the_key(bell, words):
+    with pytest.raises(SceneError) as err:
+        check_scene({**BOX, "bell": bell})
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_a_bell_scene_is_refused_until_the_coupling_exists(tmp_path, capsys):
+    path = tmp_path / "jelly.toml"
+    path.write_text("[domain]\nsize = [0.2, 0.2]\nresolution = [50, 50]\n[bell]\n")
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "coupling" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
