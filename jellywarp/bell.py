@@ -100,3 +100,47 @@ def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
         perimeter = float(np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1).sum())
         q = q + outward_normals(q) * ((area - polygon_area(q)) / perimeter)
     return q
+
+
+class BellKinematics:
+    """The prescribed stroke of a bell (sec. 3 and 6, steps 2-3), in the bell's own frame.
+
+    At gait phase s the contour is the rest contour mapped by P + s f(P) (the thin-plate map is
+    linear in its heights, so phase s is s times the full-contraction map), fitted with a
+    cardinal spline, resampled evenly from the same start node, and offset along its normals
+    to keep the rest area. The bending energy at phase s is s^2 times that of the full map.
+    """
+
+    def __init__(self, bell):
+        from jellywarp.rbf import anchors, stroke_map
+        self.bell = bell
+        self.shape = BellShape(bell.diameter, bell.height, bell.thickness, bell.nodes)
+        self.rest = rest_contour(self.shape)
+        self.area = polygon_area(self.rest)
+        apex_outer = np.array([0.0, bell.height])
+        apex_inner = np.array([0.0, bell.height - bell.thickness])
+        self.map = stroke_map(anchors(self.rest, apex_outer, apex_inner),
+                              np.array(bell.rest_controls), np.array(bell.contracted_controls))
+        self._full = self.map.displacement(self.rest)
+        self.full_bending_energy = self.map.bending_energy()
+
+    def phase(self, t: float) -> float:
+        from jellywarp.rbf import gait_phase
+        return gait_phase(t, self.bell.t_cont, self.bell.t_exp)
+
+    def contour_at_phase(self, s: float) -> np.ndarray:
+        """(M, 2) contour [m] at phase s in [0, 1]."""
+        if s == 0.0:
+            return self.rest.copy()
+        return keep_area(resample_contour(self.rest + s * self._full), self.area)
+
+    def contour(self, t: float) -> np.ndarray:
+        return self.contour_at_phase(self.phase(t))
+
+    def bending_energy(self, t: float) -> float:
+        """h^T A^-1 h of the deformation at time t [m^2] (sec. 5)."""
+        return self.phase(t) ** 2 * self.full_bending_energy
+
+    def wall_velocity(self, t: float, dt: float) -> np.ndarray:
+        """(M, 2) velocity [m/s] of the contour nodes over the step t -> t + dt."""
+        return (self.contour(t + dt) - self.contour(t)) / dt

@@ -109,3 +109,32 @@ def test_the_stroke_keeps_the_bell_area_within_one_percent():
         assert polygon_area(kept) == pytest.approx(a0, rel=0.01)
     full = resample_contour(p + f.displacement(p))
     assert abs(polygon_area(full) / a0 - 1) > 0.01   # the raw map does change the area
+
+
+def test_kinematics_keep_area_follow_controls_and_push_no_net_flux():
+    from jellywarp.bell import BellKinematics
+    from jellywarp.scene import Bell
+    bell = Bell()
+    kin = BellKinematics(bell)
+    np.testing.assert_allclose(kin.contour(0.0), kin.rest)
+    period = bell.t_cont + bell.t_exp
+    times = np.linspace(0, period, 21)
+    areas = [polygon_area(kin.contour(t)) for t in times]
+    np.testing.assert_allclose(areas, kin.area, rtol=0.01)
+    raw = resample_contour(kin.rest + kin._full)
+    np.testing.assert_allclose(raw[0], bell.contracted_controls[0], atol=1e-12)  # node 0: a tip
+    perimeter = np.linalg.norm(np.roll(raw, -1, 0) - raw, axis=1).sum()
+    offset = abs(kin.area - polygon_area(raw)) / perimeter   # what keeping the area costs
+    full = kin.contour(bell.t_cont)
+    for d in bell.contracted_controls:   # the margin tips reach d_i up to that offset
+        assert np.linalg.norm(full - d, axis=1).min() < 1.2 * offset
+    assert kin.bending_energy(bell.t_cont) == pytest.approx(kin.full_bending_energy)
+    assert kin.bending_energy(bell.t_cont / 2) == pytest.approx(0.25 * kin.full_bending_energy)
+    # an incompressible stroke pushes no net volume: sum of V.n ds over the contour ~ 0, with
+    # ds_i = |p_i+1 - p_i-1| / 2, for which n_i ds_i is exactly the area's gradient at node i
+    t, dt = 0.2, 1e-4
+    p, v = kin.contour(t), kin.wall_velocity(t, dt)
+    ds = 0.5 * np.linalg.norm(np.roll(p, -1, 0) - np.roll(p, 1, 0), axis=1)
+    flux = np.sum(np.einsum("ij,ij->i", v, outward_normals(p)) * ds)
+    gross = np.sum(np.abs(np.einsum("ij,ij->i", v, outward_normals(p))) * ds)
+    assert gross > 0 and abs(flux) < 0.02 * gross
