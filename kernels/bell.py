@@ -7,6 +7,8 @@ allocate nothing and import nothing of jellywarp.
 
 import warp as wp
 
+from .fluid import weight
+
 ZERO = wp.constant(wp.float64(0.0))
 ONE = wp.constant(wp.float64(1.0))
 
@@ -97,3 +99,71 @@ def prune_crossing_pairs(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp
             nbr[i, kept] = j
             kept += 1
     count[i] = wp.int32(kept)
+
+
+@wp.kernel
+def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
+                 x: wp.array(dtype=wp.vec2d), active: wp.array(dtype=wp.int32),
+                 num_real: int, contour: wp.array(dtype=wp.vec2d),
+                 wall: wp.array(dtype=wp.vec2d), normal: wp.array(dtype=wp.vec2d),
+                 radius: wp.float64, index: wp.array2d(dtype=wp.int32),
+                 weight_out: wp.array2d(dtype=wp.float64), count: wp.array(dtype=wp.int32)):
+    """Interpolation stencil of wall point k (on the contour, outward normal n_k): the active
+    real nodes i within ``radius`` [m] that see it from the water side (the segment from x_i to
+    x_k + 1e-6 radius n_k crosses no edge), weighted by eq. 2 and normalised to sum to one.
+
+    The same weights psi_ik carry node pressures to the wall (P_k = sum_i psi_ik P_i) and wall
+    fluxes to the nodes (their adjoint), so the pressure's work on the bell and the volume the
+    bell displaces are one and the same sum (see wall_pressure and scatter_wall_flux).
+    """
+    k = wp.tid()
+    xk = wall[k]
+    seen = xk + normal[k] * (radius * wp.float64(1.0e-6))
+    m = contour.shape[0]
+    width = index.shape[1]
+    n = int(0)
+    total = ZERO
+    q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xk[0]), wp.float32(xk[1]), 0.0),
+                           wp.float32(radius) * 1.001)
+    i = int(0)
+    while wp.hash_grid_query_next(q, i):
+        if i < num_real and n < width:
+            if active[i] == 1:
+                d = wp.length(x[i] - xk)
+                if d < radius:
+                    blocked = bool(False)
+                    for e in range(m):
+                        if segments_cross(x[i], seen, contour[e], contour[(e + 1) % m]):
+                            blocked = True
+                    if not blocked:
+                        w = weight(d, radius)
+                        index[k, n] = wp.int32(i)
+                        weight_out[k, n] = w
+                        total += w
+                        n += 1
+    for s in range(n):
+        weight_out[k, s] = weight_out[k, s] / total
+    count[k] = wp.int32(n)
+
+
+@wp.kernel
+def wall_pressure(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=wp.float64),
+                  count: wp.array(dtype=wp.int32), p: wp.array(dtype=wp.float64),
+                  p_wall: wp.array(dtype=wp.float64)):
+    """Pressure at wall point k [Pa]: P_k = sum_i psi_ik P_i."""
+    k = wp.tid()
+    s = ZERO
+    for n in range(count[k]):
+        s += psi[k, n] * p[index[k, n]]
+    p_wall[k] = s
+
+
+@wp.kernel
+def scatter_wall_flux(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=wp.float64),
+                      count: wp.array(dtype=wp.int32), flux: wp.array(dtype=wp.float64),
+                      cell_area: wp.float64, source: wp.array(dtype=wp.float64)):
+    """Adjoint of wall_pressure: node i gains sum_k psi_ik flux_k / A [1/s], flux_k [m^2/s] the
+    volume flux through wall element k (e.g. (u* - W).n ds), A the node's cell area [m^2]."""
+    k = wp.tid()
+    for n in range(count[k]):
+        wp.atomic_add(source, index[k, n], psi[k, n] * flux[k] / cell_area)

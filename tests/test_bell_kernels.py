@@ -82,3 +82,61 @@ def test_no_neighbour_pair_crosses_the_bell_after_pruning(device):
             assert (j in after[i]) == (not crosses), (i, j)
             dropped += crosses
     assert dropped > 100
+
+
+def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device, rng):
+    """Stencils against brute force; sum_i P_i S(f)_i A = sum_k P_k f_k to round-off."""
+    h = 0.2 / 50
+    theta = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    contour = 0.1 + 0.025 * np.stack([np.cos(theta), np.sin(theta)], axis=1)   # a cylinder
+    edge = np.roll(contour, -1, axis=0) - contour
+    wall = contour + 0.5 * edge                                                 # edge midpoints
+    normals = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    pts = _grid(50, h / 2, 0.2 - h / 2)
+    n = len(pts)
+    x = wp.array(pts, dtype=wp.vec2d, device=device)
+    c = wp.array(contour, dtype=wp.vec2d, device=device)
+    active = wp.zeros(n, dtype=wp.int32, device=device)
+    dist = wp.zeros(n, dtype=wp.float64, device=device)
+    wp.launch(KB.classify_nodes, n, [x, c, 0.3 * h, active, dist], device=device)
+    gp = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(K.to_grid_points, n, [x, gp], device=device)
+    grid = wp.HashGrid(64, 64, 1, device=device)
+    grid.build(gp, radius=float(2.1 * h))
+    m = len(wall)
+    index = wp.zeros((m, 32), dtype=wp.int32, device=device)
+    psi = wp.zeros((m, 32), dtype=wp.float64, device=device)
+    count = wp.zeros(m, dtype=wp.int32, device=device)
+    wp.launch(KB.wall_stencil, m, [grid.id, gp, x, active, n, c,
+                                   wp.array(wall, dtype=wp.vec2d, device=device),
+                                   wp.array(normals, dtype=wp.vec2d, device=device),
+                                   2.1 * h, index, psi, count], device=device)
+    idx, w, cnt = index.numpy(), psi.numpy(), count.numpy()
+    act = active.numpy().astype(bool)
+    a, b = contour, np.roll(contour, -1, axis=0)
+    for k in range(m):
+        seen = wall[k] + normals[k] * 2.1 * h * 1e-6
+        near = np.nonzero(act & (np.linalg.norm(pts - wall[k], axis=1) < 2.1 * h))[0]
+        expect = {i for i in near if not _crosses(pts[i], seen, a, b)}
+        assert set(idx[k, :cnt[k]]) == expect
+        assert cnt[k] >= 3 and abs(w[k, :cnt[k]].sum() - 1) < 1e-13
+        assert np.all(MplPath(contour).contains_points(pts[idx[k, :cnt[k]]]) == False)  # noqa: E712
+
+    pressure = rng.normal(size=n)
+    flux = rng.normal(size=m)
+    p_wall = wp.zeros(m, dtype=wp.float64, device=device)
+    wp.launch(KB.wall_pressure, m, [index, psi, count, wp.array(pressure, dtype=wp.float64,
+                                                                  device=device), p_wall],
+              device=device)
+    source = wp.zeros(n, dtype=wp.float64, device=device)
+    wp.launch(KB.scatter_wall_flux, m, [index, psi, count,
+                                        wp.array(flux, dtype=wp.float64, device=device), h * h,
+                                        source], device=device)
+    lhs = np.dot(pressure, source.numpy()) * h * h
+    rhs = np.dot(p_wall.numpy(), flux)
+    assert abs(lhs - rhs) < 1e-12 * np.abs(p_wall.numpy() * flux).sum()
+    assert abs(source.numpy().sum() * h * h - flux.sum()) < 1e-12 * np.abs(flux).sum()
+    ones = wp.array(np.ones(n), dtype=wp.float64, device=device)
+    wp.launch(KB.wall_pressure, m, [index, psi, count, ones, p_wall], device=device)
+    np.testing.assert_allclose(p_wall.numpy(), 1.0, rtol=1e-13)
