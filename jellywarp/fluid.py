@@ -173,7 +173,10 @@ class FluidSimulation:
                                              self.lam])
 
     def assemble_pressure_matrix(self) -> sp.csr_matrix:
-        """Eq. 9's left side assembled on the device, bordered to pin the level; CSR on the host."""
+        """Eq. 9's left side assembled on the device, bordered to pin the level; CSR on the host.
+
+        Inactive nodes (under a body) keep P = 0 through an identity row and stay out of the
+        level constraint."""
         N, width, dev = self.N, self.nbr.shape[1], self.device
         slots = N * (width + 1)
         rows = wp.zeros(slots, dtype=wp.int32, device=dev)
@@ -186,10 +189,12 @@ class FluidSimulation:
         lap = sp.csr_matrix((bsr.values.numpy()[:nnz], bsr.columns.numpy()[:nnz],
                              bsr.offsets.numpy()), shape=(N, N))
         self.laplacian_matrix = lap
-        # Border: [[L, c 1], [c 1^T, 0]], c of the order of L's diagonal for a balanced pivot.
-        c = float(np.mean(np.abs(lap.diagonal())))
-        border = sp.csr_matrix(np.full((1, N), c))
-        return sp.bmat([[lap, border.T], [border, None]], format="csr")
+        active = self.active.numpy().astype(np.float64)
+        # Border: [[L, c a], [c a^T, 0]], a the active mask, c of the order of L's diagonal for
+        # a balanced pivot.
+        c = float(np.mean(np.abs(lap.diagonal()[active > 0])))
+        border = sp.csr_matrix(c * active[None, :])
+        return sp.bmat([[lap + sp.diags(1.0 - active), border.T], [border, None]], format="csr")
 
     # ---------------------------------------------------------------------------- the step
     def _tick(self, phase, t):

@@ -80,11 +80,17 @@ def classify_nodes(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp.vec2d
 @wp.kernel
 def prune_crossing_pairs(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp.vec2d),
                          reach: wp.float64, distance: wp.array(dtype=wp.float64),
-                         nbr: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
-    """Drop from node i's neighbour list every j whose segment x_i x_j crosses the contour, so
-    no operator pair reaches through the bell. Nodes farther than ``reach`` [m] (at least the
-    largest r_e) from the contour cannot have such a pair and are skipped. Order is kept."""
+                         active: wp.array(dtype=wp.int32), nbr: wp.array2d(dtype=wp.int32),
+                         count: wp.array(dtype=wp.int32)):
+    """Keep in node i's neighbour list only active points j whose segment x_i x_j crosses no
+    contour edge, so no operator pair reaches through the bell; an inactive node keeps none.
+    ``active`` covers real and ghost points. Nodes farther than ``reach`` [m] (at least the
+    largest r_e plus the inactive margin) from the contour can have no such pair and are
+    skipped. Order is kept."""
     i = wp.tid()
+    if active[i] == 0:
+        count[i] = wp.int32(0)
+        return
     if distance[i] > reach:
         return
     m = contour.shape[0]
@@ -92,9 +98,12 @@ def prune_crossing_pairs(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp
     for k in range(count[i]):
         j = nbr[i, k]
         crosses = bool(False)
-        for e in range(m):
-            if segments_cross(x[i], x[j], contour[e], contour[(e + 1) % m]):
-                crosses = True
+        if active[j] == 0:
+            crosses = True
+        else:
+            for e in range(m):
+                if segments_cross(x[i], x[j], contour[e], contour[(e + 1) % m]):
+                    crosses = True
         if not crosses:
             nbr[i, kept] = j
             kept += 1
@@ -156,6 +165,21 @@ def wall_pressure(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=wp.fl
     for n in range(count[k]):
         s += psi[k, n] * p[index[k, n]]
     p_wall[k] = s
+
+
+@wp.kernel
+def wall_flux(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=wp.float64),
+              count: wp.array(dtype=wp.int32), u: wp.array(dtype=wp.vec2d),
+              wall_velocity: wp.array(dtype=wp.vec2d), normal: wp.array(dtype=wp.vec2d),
+              ds: wp.array(dtype=wp.float64), flux: wp.array(dtype=wp.float64)):
+    """Volume flux [m^2/s] the MPS divergence misses at wall element k: (u_k - W_k).n_k ds_k,
+    u_k = sum_i psi_ik u_i the water's velocity there, W_k the wall's (sec. 4). Scattered to
+    the nodes it turns the divergence of the cut stencils into a balance over the wet volume."""
+    k = wp.tid()
+    uk = wp.vec2d(ZERO, ZERO)
+    for n in range(count[k]):
+        uk += u[index[k, n]] * psi[k, n]
+    flux[k] = wp.dot(uk - wall_velocity[k], normal[k]) * ds[k]
 
 
 @wp.kernel

@@ -135,11 +135,14 @@ def find_neighbours(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
 def number_density(x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64),
                    nbr: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                    n: wp.array(dtype=wp.float64)):
-    """Eq. 3, dimensionless: <n>_i = sum_j w(|x_j - x_i|). Used as n^0 of node i in eqs. 4, 5, 7."""
+    """Eq. 3, dimensionless: <n>_i = sum_j w(|x_j - x_i|). Used as n^0 of node i in eqs. 4, 5, 7.
+    A node with no neighbours (inactive, under the bell) gets 1, so its empty sums stay finite."""
     i = wp.tid()
     s = ZERO
     for k in range(count[i]):
         s += weight(wp.length(x[nbr[i, k]] - x[i]), re[i])
+    if s == ZERO:
+        s = ONE
     n[i] = s
 
 
@@ -165,6 +168,9 @@ def laplacian_lambda(x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64)
         w = weight(d, re[i])
         sw += w
         swr2 += w * d * d
+    if sw == ZERO:
+        lam[i] = re[i] * re[i]  # no neighbours (inactive node): any finite value
+        return
     lam[i] = swr2 / sw
 
 

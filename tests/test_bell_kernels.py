@@ -72,7 +72,9 @@ def test_no_neighbour_pair_crosses_the_bell_after_pruning(device):
     dist = wp.zeros(n, dtype=wp.float64, device=device)
     c = wp.array(contour, dtype=wp.vec2d, device=device)
     wp.launch(KB.classify_nodes, n, [x, c, 0.0, active, dist], device=device)
-    wp.launch(KB.prune_crossing_pairs, n, [x, c, 2.2 * h, dist, nbr, count], device=device)
+    everyone = wp.full(n, 1, dtype=wp.int32, device=device)
+    wp.launch(KB.prune_crossing_pairs, n, [x, c, 2.2 * h, dist, everyone, nbr, count],
+              device=device)
     after = [set(r[:k]) for r, k in zip(nbr.numpy(), count.numpy())]
     a, b = contour, np.roll(contour, -1, axis=0)
     dropped = 0

@@ -1,0 +1,171 @@
+"""A body immersed in the node grid of a FluidSimulation, moving in y (paper sec. 4; DESIGN.md,
+step 8). Work in progress toward the swimming bell: what exists is the body's placement (which
+nodes are water, which operator pairs it cuts), the conservative wall flux, and the implicit
+body-velocity pressure solve that gives the added mass; the time step with a moving body (the
+move, reflection off the bell, remap, domain following) is not built yet.
+
+The pressure is linear in the new body velocity V (P = P_a + V P_b): the wall flux that the cut
+MPS stencils miss, (u* - W).n ds per wall element with W = w + V e_y, is scattered to the nodes
+by the adjoint of the interpolation that carries pressure back to the wall for the force
+F = -sum_k P_k n_k ds_k. One factorization, two back-substitutions, then
+V = (m V_n / dt + F_a) / (m / dt - F_b), and the added mass is m_a = -dt F_b (it must be > 0).
+"""
+
+import numpy as np
+import warp as wp
+
+from jellywarp.bell import polygon_area
+from jellywarp.kernels import bell as KB
+from jellywarp.kernels import fluid as K
+
+
+class BodyError(RuntimeError):
+    """The coupling cannot go on (e.g. a non-positive added mass); the message says why."""
+
+
+class ImmersedBody:
+    """A closed contour (body frame, CCW) placed at ``origin + (0, y)`` in ``sim``'s grid."""
+
+    def __init__(self, sim, contour: np.ndarray, origin, margin: float = 0.3,
+                 wall_spacing: float = 0.5):
+        self.sim = sim
+        self.body_contour = np.asarray(contour, dtype=np.float64)
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.margin = margin * sim.h          # nodes this close to the wall are inactive
+        self.area = polygon_area(self.body_contour)
+        self.mass = sim.rho * self.area       # neutrally buoyant: its area times rho, per depth
+        self.wall_spacing = wall_spacing * sim.h
+        self.wall_points_count = len(wall_elements(self.body_contour, self.wall_spacing)[0])
+        dev = sim.device
+        self.active_ext = wp.full(sim.N + sim.G, 1, dtype=wp.int32, device=dev)
+        self.distance = wp.zeros(sim.N, dtype=wp.float64, device=dev)
+        width = 48
+        m = self.wall_points_count
+        self.stencil = wp.zeros((m, width), dtype=wp.int32, device=dev)
+        self.psi = wp.zeros((m, width), dtype=wp.float64, device=dev)
+        self.stencil_count = wp.zeros(m, dtype=wp.int32, device=dev)
+        self.flux = wp.zeros(m, dtype=wp.float64, device=dev)
+        self.source = wp.zeros(sim.N, dtype=wp.float64, device=dev)
+        self.p_wall = wp.zeros(m, dtype=wp.float64, device=dev)
+        self.place(0.0)
+
+    # --------------------------------------------------------------------------- placement
+    def place(self, y: float) -> None:
+        """Put the body at height y [m]: classify nodes, cut the operators, refactor eq. 9."""
+        sim, dev = self.sim, self.sim.device
+        self.y = y
+        world = self.body_contour + self.origin + [0.0, y]
+        self.contour = wp.array(world, dtype=wp.vec2d, device=dev)
+        # wall elements: each contour edge cut into pieces of at most wall_spacing h
+        self.wall_x, self.wall_n, self.wall_ds = wall_elements(world, self.wall_spacing)
+        vec = dict(dtype=wp.vec2d, device=dev)
+        self.wall_xd = wp.array(self.wall_x, **vec)
+        self.wall_nd = wp.array(self.wall_n, **vec)
+        self.wall_dsd = wp.array(self.wall_ds, dtype=wp.float64, device=dev)
+
+        wp.launch(KB.classify_nodes, sim.N, [sim.x, self.contour, self.margin, sim.active,
+                                             self.distance], device=dev)
+        wp.copy(self.active_ext, sim.active, count=sim.N)
+        overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+        wp.launch(K.find_neighbours, sim.N, [sim.node_hash.id, sim.grid_points, sim.x, sim.re,
+                                             sim.nbr, sim.count, overflow], device=dev)
+        # a node farther than this from the contour has no pair through it nor to a margin node
+        reach = float(sim.re.numpy().max()) * 1.01 + self.margin
+        wp.launch(KB.prune_crossing_pairs, sim.N, [sim.x, self.contour, reach, self.distance,
+                                                   self.active_ext, sim.nbr, sim.count],
+                  device=dev)
+        # n0 and lambda stay those of the uncut lattice (MPS's reference number density): the
+        # cut rows are then the interior rows less the pairs through the body, a conservative
+        # graph Laplacian whose pair fluxes are consistent with the scattered wall flux.
+        wp.launch(KB.wall_stencil, len(self.wall_x),
+                  [sim.node_hash.id, sim.grid_points, sim.x, sim.active, sim.N, self.contour,
+                   self.wall_xd, self.wall_nd, float(sim.re_base), self.stencil, self.psi,
+                   self.stencil_count], device=dev)
+        if self.stencil_count.numpy().min() == 0:
+            raise BodyError("a wall element sees no water node: the body is too close to a "
+                            "wall or thinner than the node spacing")
+        sim.matrix = sim.assemble_pressure_matrix()
+        sim.solver.factor(sim.matrix)
+
+    # --------------------------------------------------------------------------- pressure
+    def _scatter(self, flux: np.ndarray | None = None) -> np.ndarray:
+        """Wall source per node [1/s] of the flux (device array self.flux unless given)."""
+        dev = self.sim.device
+        if flux is not None:
+            self.flux.assign(flux)
+        self.source.zero_()
+        g = self.sim.grid.spacing
+        wp.launch(KB.scatter_wall_flux, len(self.wall_x),
+                  [self.stencil, self.psi, self.stencil_count, self.flux, g[0] * g[1],
+                   self.source], device=dev)
+        return self.source.numpy()
+
+    def _wall_force(self, p: np.ndarray) -> float:
+        """y force on the body [N/m] of node pressures p: -sum_k P_k n_k,y ds_k."""
+        sim = self.sim
+        p_ext = wp.array(np.concatenate([p, np.zeros(sim.G)]), dtype=wp.float64, device=sim.device)
+        wp.launch(KB.wall_pressure, len(self.wall_x), [self.stencil, self.psi,
+                                                        self.stencil_count, p_ext, self.p_wall],
+                  device=sim.device)
+        return float(-np.sum(self.p_wall.numpy() * self.wall_n[:, 1] * self.wall_ds))
+
+    def implicit_pressure(self, u_star, deform_velocity: np.ndarray, v_old: float, dt: float):
+        """Solve eq. 9 with the wall flux, implicit in the body velocity.
+
+        ``u_star``: the predicted velocity (device, ghosts filled); ``deform_velocity`` (Mw, 2):
+        the wall's own velocity in the body frame at the wall elements. Returns
+        (V_new, P (N,), added_mass, residual)."""
+        sim = self.sim
+        act = sim.active.numpy().astype(bool)
+        wp.launch(KB.wall_flux, len(self.wall_x),
+                  [self.stencil, self.psi, self.stencil_count, u_star,
+                   wp.array(deform_velocity, dtype=wp.vec2d, device=sim.device), self.wall_nd,
+                   self.wall_dsd, self.flux], device=sim.device)
+        source_a = self._scatter().copy()
+        source_b = self._scatter(-self.wall_n[:, 1] * self.wall_ds).copy()   # flux of W = e_y
+        wp.launch(K.pressure_rhs, sim.N, [sim.x, sim.re, sim.nbr, sim.count, sim.n0, u_star,
+                                          sim.rho / dt, sim.div_before, sim.rhs],
+                  device=sim.device)
+        rhs_a = np.where(act, sim.rhs.numpy() + sim.rho / dt * source_a, 0.0)
+        rhs_b = np.where(act, sim.rho / dt * source_b, 0.0)
+        from jellywarp.solvers import relative_residual
+        sol_a = sim.solver.solve(np.append(rhs_a, 0.0))
+        sol_b = sim.solver.solve(np.append(rhs_b, 0.0))
+        residual = max(relative_residual(sim.matrix, sol_a, np.append(rhs_a, 0.0)),
+                       relative_residual(sim.matrix, sol_b, np.append(rhs_b, 0.0)))
+        f_a, f_b = self._wall_force(sol_a[: sim.N]), self._wall_force(sol_b[: sim.N])
+        added_mass = -dt * f_b
+        if not added_mass > 0:
+            raise BodyError(f"the added mass came out {added_mass:.4g} kg/m (it must be "
+                            "positive): the wall flux and the force are not consistent")
+        v_new = (self.mass * v_old / dt + f_a) / (self.mass / dt - f_b)
+        return v_new, sol_a[: sim.N] + v_new * sol_b[: sim.N], added_mass, residual
+
+
+def wall_elements(contour: np.ndarray, spacing: float):
+    """Each edge of the closed contour cut into equal pieces no longer than ``spacing`` [m]:
+    midpoints (Mw, 2), outward unit normals (Mw, 2) and lengths (Mw,). The pieces lie exactly
+    on the contour, so their count depends on its shape only (not on where it sits)."""
+    edge = np.roll(contour, -1, axis=0) - contour
+    length = np.linalg.norm(edge, axis=1)
+    pieces = np.maximum(1, np.ceil(length / spacing - 1e-9).astype(int))
+    k = np.repeat(np.arange(len(contour)), pieces)
+    j = np.concatenate([np.arange(p) for p in pieces])
+    frac = (j + 0.5) / pieces[k]
+    mid = contour[k] + frac[:, None] * edge[k]
+    normal = np.stack([edge[k, 1], -edge[k, 0]], axis=1) / length[k, None]
+    return mid, normal, length[k] / pieces[k]
+
+
+def circle(radius: float, n: int) -> np.ndarray:
+    """A CCW polygon of n vertices on a circle of ``radius`` [m] about the origin."""
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return radius * np.stack([np.cos(t), np.sin(t)], axis=1)
+
+
+def confinement_factor(radius: float, box: float) -> float:
+    """Added mass of a cylinder centred in a square box over rho pi R^2, estimated as that of a
+    circular container of the same area (b = box / sqrt(pi)): (b^2 + R^2) / (b^2 - R^2). The
+    inscribed (b = box/2) and circumscribed (b = box/sqrt 2) circles bound it."""
+    b2 = box * box / np.pi
+    return (b2 + radius**2) / (b2 - radius**2)
