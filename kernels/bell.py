@@ -8,45 +8,10 @@ allocate nothing and import nothing of jellywarp.
 import warp as wp
 
 from .fluid import weight
+from .geometry import cross2, crosses_contour, distance_to_segment
 
 ZERO = wp.constant(wp.float64(0.0))
 ONE = wp.constant(wp.float64(1.0))
-
-
-@wp.func
-def distance_to_segment(p: wp.vec2d, a: wp.vec2d, b: wp.vec2d) -> wp.float64:
-    """Euclidean distance [m] from p to the segment ab."""
-    ab = b - a
-    t = wp.dot(p - a, ab) / wp.max(wp.dot(ab, ab), wp.float64(1.0e-300))
-    t = wp.clamp(t, ZERO, ONE)
-    return wp.length(p - (a + ab * t))
-
-
-@wp.func
-def cross2(a: wp.vec2d, b: wp.vec2d) -> wp.float64:
-    return a[0] * b[1] - a[1] * b[0]
-
-
-@wp.func
-def segments_cross(p: wp.vec2d, q: wp.vec2d, a: wp.vec2d, b: wp.vec2d) -> bool:
-    """True when the closed segments pq and ab intersect (touching counts)."""
-    d1 = cross2(b - a, p - a)
-    d2 = cross2(b - a, q - a)
-    d3 = cross2(q - p, a - p)
-    d4 = cross2(q - p, b - p)
-    if ((d1 > ZERO and d2 < ZERO) or (d1 < ZERO and d2 > ZERO)) and (
-            (d3 > ZERO and d4 < ZERO) or (d3 < ZERO and d4 > ZERO)):
-        return True
-    # collinear or touching cases: an end point on the other segment
-    if d1 == ZERO and distance_to_segment(p, a, b) == ZERO:
-        return True
-    if d2 == ZERO and distance_to_segment(q, a, b) == ZERO:
-        return True
-    if d3 == ZERO and distance_to_segment(a, p, q) == ZERO:
-        return True
-    if d4 == ZERO and distance_to_segment(b, p, q) == ZERO:
-        return True
-    return False
 
 
 @wp.kernel
@@ -93,18 +58,10 @@ def prune_crossing_pairs(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp
         return
     if distance[i] > reach:
         return
-    m = contour.shape[0]
     kept = int(0)
     for k in range(count[i]):
         j = nbr[i, k]
-        crosses = bool(False)
-        if active[j] == 0:
-            crosses = True
-        else:
-            for e in range(m):
-                if segments_cross(x[i], x[j], contour[e], contour[(e + 1) % m]):
-                    crosses = True
-        if not crosses:
+        if active[j] == 1 and not crosses_contour(x[i], x[j], contour):
             nbr[i, kept] = j
             kept += 1
     count[i] = wp.int32(kept)
@@ -128,7 +85,6 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     k = wp.tid()
     xk = wall[k]
     seen = xk + normal[k] * (radius * wp.float64(1.0e-6))
-    m = contour.shape[0]
     width = index.shape[1]
     n = int(0)
     total = ZERO
@@ -140,11 +96,7 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
             if active[i] == 1:
                 d = wp.length(x[i] - xk)
                 if d < radius:
-                    blocked = bool(False)
-                    for e in range(m):
-                        if segments_cross(x[i], seen, contour[e], contour[(e + 1) % m]):
-                            blocked = True
-                    if not blocked:
+                    if not crosses_contour(x[i], seen, contour):
                         w = weight(d, radius)
                         index[k, n] = wp.int32(i)
                         weight_out[k, n] = w
