@@ -123,6 +123,8 @@ class FluidSimulation:
         self.div_after = wp.zeros(N, dtype=wp.float64, device=dev)
         self.rhs = wp.zeros(N, dtype=wp.float64, device=dev)
         self.active = wp.full(N, 1, dtype=wp.int32, device=dev)
+        self.near = wp.zeros(N, dtype=wp.int32, device=dev)          # nodes that check a body
+        self.no_contour = wp.zeros(0, dtype=wp.vec2d, device=dev)
         self.diag = wp.zeros(4, dtype=wp.float64, device=dev)
         pinned = dev.is_cuda
         self.p_host = wp.zeros(N, dtype=wp.float64, device="cpu", pinned=pinned)
@@ -246,7 +248,7 @@ class FluidSimulation:
         # 5. Eulerian phase
         remap = K.remap_mls2 if self.scene.method.remap == "mls2" else K.remap_shepard
         self._launch(remap, N, [self.moved_hash.id, self.x_moved, self.u_moved, x,
-                                self.remap_radius, self.u])
+                                self.remap_radius, self.no_contour, self.near, self.u])
         # diagnostics
         self.diag.zero_()
         self._launch(K.step_diagnostics, N, [self.u, self.div_before, self.div_after, self.active,

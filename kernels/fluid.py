@@ -17,6 +17,8 @@ Conventions
 
 import warp as wp
 
+from .geometry import crosses_contour
+
 ZERO = wp.constant(wp.float64(0.0))
 ONE = wp.constant(wp.float64(1.0))
 TWO = wp.constant(wp.float64(2.0))
@@ -359,11 +361,14 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d), dt: 
 @wp.kernel
 def remap_shepard(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
                   u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
-                  radius: wp.float64, u_nodes: wp.array(dtype=wp.vec2d)):
+                  radius: wp.float64, contour: wp.array(dtype=wp.vec2d),
+                  near: wp.array(dtype=wp.int32), u_nodes: wp.array(dtype=wp.vec2d)):
     """Shepard interpolation (partition of unity), the paper's remap: u_i = sum w u_j / sum w.
 
     Weights are eq. 2 with the remap radius [m]. It adds a numerical viscosity of about
-    0.24 h^2/dt when applied every step.
+    0.24 h^2/dt when applied every step. For a node with ``near[i] = 1`` a sample whose
+    segment to the node crosses the (closed) ``contour`` is left out; a fluid-only run passes
+    an empty contour.
     """
     i = wp.tid()
     xi = nodes[i]
@@ -373,10 +378,21 @@ def remap_shepard(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
                            wp.float32(radius) * 1.001)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
-        w = weight(wp.length(moved[j] - xi), radius)
+        w = remap_weight(xi, moved[j], radius, contour, near[i])
         sw += w
         su += u_moved[j] * w
     u_nodes[i] = su / sw
+
+
+@wp.func
+def remap_weight(xi: wp.vec2d, xj: wp.vec2d, radius: wp.float64,
+                 contour: wp.array(dtype=wp.vec2d), near: int) -> wp.float64:
+    """Eq. 2 weight of sample xj for node xi, zero when the contour hides it (near = 1)."""
+    w = weight(wp.length(xj - xi), radius)
+    if w > ZERO and near == 1:
+        if crosses_contour(xi, xj, contour):
+            w = ZERO
+    return w
 
 
 @wp.func
@@ -418,12 +434,14 @@ def solve_spd6(m: mat66d, b: vec6d) -> vec6d:
 @wp.kernel
 def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
                u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
-               radius: wp.float64, u_nodes: wp.array(dtype=wp.vec2d)):
+               radius: wp.float64, contour: wp.array(dtype=wp.vec2d),
+               near: wp.array(dtype=wp.int32), u_nodes: wp.array(dtype=wp.vec2d)):
     """Quadratic moving least squares remap, the default: fit a + b.d + d^T C d to the moved
     particles' velocity (weights eq. 2 with the remap radius [m]) and take its value at the node.
 
     Exact for quadratic fields, so it adds no numerical viscosity at leading order. The fit is
     done relative to the particles' weighted mean velocity, which keeps its round-off small.
+    Samples hidden by the contour are left out as in remap_shepard.
     """
     i = wp.tid()
     xi = nodes[i]
@@ -433,7 +451,7 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     mean = wp.vec2d(ZERO, ZERO)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
-        w = weight(wp.length(moved[j] - xi), radius)
+        w = remap_weight(xi, moved[j], radius, contour, near[i])
         sw += w
         mean += u_moved[j] * w
     mean = mean / sw
@@ -445,7 +463,7 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
                            wp.float32(radius) * 1.001)
     while wp.hash_grid_query_next(q, j):
         d = moved[j] - xi
-        w = weight(wp.length(d), radius)
+        w = remap_weight(xi, moved[j], radius, contour, near[i])
         if w > ZERO:
             p = quadratic_basis(d * inv_r)
             m += wp.outer(p, p) * w

@@ -206,7 +206,9 @@ def _remap(device, kernel, pts, vel, nodes, radius):
     grid.build(gp, radius=float(radius))
     out = wp.zeros(len(nodes), dtype=wp.vec2d, device=device)
     wp.launch(kernel, len(nodes), [grid.id, x, wp.array(vel, dtype=wp.vec2d, device=device),
-                                   wp.array(nodes, dtype=wp.vec2d, device=device), radius, out],
+                                   wp.array(nodes, dtype=wp.vec2d, device=device), radius,
+                                   wp.zeros(0, dtype=wp.vec2d, device=device),
+                                   wp.zeros(len(nodes), dtype=wp.int32, device=device), out],
               device=device)
     return out.numpy()
 
