@@ -27,7 +27,7 @@ class ImmersedBody:
     """A closed contour (body frame, CCW) placed at ``origin + (0, y)`` in ``sim``'s grid."""
 
     def __init__(self, sim, contour: np.ndarray, origin, margin: float = 0.3,
-                 wall_spacing: float = 0.5):
+                 wall_spacing: float = 0.5, capacity: float = 2.0):
         self.sim = sim
         self.body_contour = np.asarray(contour, dtype=np.float64)
         self.origin = np.asarray(origin, dtype=np.float64)
@@ -35,7 +35,9 @@ class ImmersedBody:
         self.area = polygon_area(self.body_contour)
         self.mass = sim.rho * self.area       # neutrally buoyant: its area times rho, per depth
         self.wall_spacing = wall_spacing * sim.h
-        self.wall_points_count = len(wall_elements(self.body_contour, self.wall_spacing)[0])
+        # room for as many wall elements as a deforming contour may need
+        self.wall_points_count = int(capacity * len(wall_elements(self.body_contour,
+                                                                  self.wall_spacing)[0]))
         dev = sim.device
         self.active_ext = wp.full(sim.N + sim.G, 1, dtype=wp.int32, device=dev)
         self.distance = wp.zeros(sim.N, dtype=wp.float64, device=dev)
@@ -50,14 +52,18 @@ class ImmersedBody:
         self.place(0.0)
 
     # --------------------------------------------------------------------------- placement
-    def place(self, y: float) -> None:
-        """Put the body at height y [m]: classify nodes, cut the operators, refactor eq. 9."""
+    def place(self, y: float, contour: np.ndarray | None = None) -> None:
+        """Put the body at height y [m] (with a new body-frame contour, if given): classify
+        nodes, cut the operators, refactor eq. 9."""
         sim, dev = self.sim, self.sim.device
         self.y = y
+        if contour is not None:
+            self.body_contour = np.asarray(contour, dtype=np.float64)
         world = self.body_contour + self.origin + [0.0, y]
         self.contour = wp.array(world, dtype=wp.vec2d, device=dev)
         # wall elements: each contour edge cut into pieces of at most wall_spacing h
-        self.wall_x, self.wall_n, self.wall_ds = wall_elements(world, self.wall_spacing)
+        (self.wall_x, self.wall_n, self.wall_ds, self.wall_edge,
+         self.wall_frac) = wall_elements(world, self.wall_spacing)
         vec = dict(dtype=wp.vec2d, device=dev)
         self.wall_xd = wp.array(self.wall_x, **vec)
         self.wall_nd = wp.array(self.wall_n, **vec)
@@ -81,7 +87,11 @@ class ImmersedBody:
                   [sim.node_hash.id, sim.grid_points, sim.x, sim.active, sim.N, self.contour,
                    self.wall_xd, self.wall_nd, float(sim.re_base), self.stencil, self.psi,
                    self.stencil_count], device=dev)
-        if self.stencil_count.numpy().min() == 0:
+        mw = len(self.wall_x)
+        if mw > self.wall_points_count:
+            raise BodyError(f"the contour needs {mw} wall elements, more than the {self.wall_points_count} "
+                            "allocated: raise ImmersedBody's capacity")
+        if self.stencil_count.numpy()[:mw].min() == 0:
             raise BodyError("a wall element sees no water node: the body is too close to a "
                             "wall or thinner than the node spacing")
         sim.matrix = sim.assemble_pressure_matrix()
@@ -92,7 +102,7 @@ class ImmersedBody:
         """Wall source per node [1/s] of the flux (device array self.flux unless given)."""
         dev = self.sim.device
         if flux is not None:
-            self.flux.assign(flux)
+            wp.copy(self.flux, wp.array(flux, dtype=wp.float64, device=dev), count=len(flux))
         self.source.zero_()
         g = self.sim.grid.spacing
         wp.launch(KB.scatter_wall_flux, len(self.wall_x),
@@ -107,7 +117,8 @@ class ImmersedBody:
         wp.launch(KB.wall_pressure, len(self.wall_x), [self.stencil, self.psi,
                                                         self.stencil_count, p_ext, self.p_wall],
                   device=sim.device)
-        return float(-np.sum(self.p_wall.numpy() * self.wall_n[:, 1] * self.wall_ds))
+        p_wall = self.p_wall.numpy()[: len(self.wall_x)]
+        return float(-np.sum(p_wall * self.wall_n[:, 1] * self.wall_ds))
 
     def implicit_pressure(self, u_star, deform_velocity: np.ndarray, v_old: float, dt: float):
         """Solve eq. 9 with the wall flux, implicit in the body velocity.
@@ -144,8 +155,9 @@ class ImmersedBody:
 
 def wall_elements(contour: np.ndarray, spacing: float):
     """Each edge of the closed contour cut into equal pieces no longer than ``spacing`` [m]:
-    midpoints (Mw, 2), outward unit normals (Mw, 2) and lengths (Mw,). The pieces lie exactly
-    on the contour, so their count depends on its shape only (not on where it sits)."""
+    midpoints (Mw, 2), outward unit normals (Mw, 2), lengths (Mw,), and for each piece its edge
+    and its fraction along it (to interpolate node velocities). The pieces lie exactly on the
+    contour, so their count depends on its shape only (not on where it sits)."""
     edge = np.roll(contour, -1, axis=0) - contour
     length = np.linalg.norm(edge, axis=1)
     pieces = np.maximum(1, np.ceil(length / spacing - 1e-9).astype(int))
@@ -154,7 +166,16 @@ def wall_elements(contour: np.ndarray, spacing: float):
     frac = (j + 0.5) / pieces[k]
     mid = contour[k] + frac[:, None] * edge[k]
     normal = np.stack([edge[k, 1], -edge[k, 0]], axis=1) / length[k, None]
-    return mid, normal, length[k] / pieces[k]
+    return mid, normal, length[k] / pieces[k], k, frac
+
+
+def edge_velocity(now: np.ndarray, later: np.ndarray, dt: float, edge: np.ndarray,
+                  frac: np.ndarray) -> np.ndarray:
+    """Velocity [m/s] of points at ``frac`` along contour edges ``edge``, from the contour's
+    node positions now and dt later (the deformation velocity of wall elements)."""
+    v = (later - now) / dt
+    f = frac[:, None]
+    return (1 - f) * v[edge] + f * v[(edge + 1) % len(v)]
 
 
 def circle(radius: float, n: int) -> np.ndarray:
@@ -169,3 +190,97 @@ def confinement_factor(radius: float, box: float) -> float:
     inscribed (b = box/2) and circumscribed (b = box/sqrt 2) circles bound it."""
     b2 = box * box / np.pi
     return (b2 + radius**2) / (b2 - radius**2)
+
+
+class MovingBody:
+    """One time step of water and a body that translates in y and may deform (sec. 4 and 6).
+
+    ``shape(t)`` gives the body-frame contour (M, 2) at time t, with M fixed; a rigid body
+    passes a constant. In order: place the body (nodes, cut operators, factorisation); viscous
+    predictor; eq. 9 with the wall flux, implicit in the body velocity; projection; the
+    particles' move, reflected off the body at its new place; remap with the wall elements as
+    samples of the wall velocity (no-slip) and nothing seen through the body; nodes under the
+    body take its velocity. Work in progress: no r_e growth near the body, no viscous wall
+    stress, no following domain.
+    """
+
+    def __init__(self, sim, shape, origin, v0: float = 0.0, **body_options):
+        self.sim, self.shape = sim, shape
+        self.body = ImmersedBody(sim, shape(0.0), origin, **body_options)
+        self.y, self.v = 0.0, v0
+        self.mass = self.body.mass
+        n = sim.N + sim.G + self.body.wall_points_count
+        dev = sim.device
+        self.x_moved = wp.zeros(n, dtype=wp.vec2d, device=dev)
+        self.u_moved = wp.zeros(n, dtype=wp.vec2d, device=dev)
+        self.points = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self.active_new = wp.zeros(sim.N, dtype=wp.int32, device=dev)
+        self.distance_new = wp.zeros(sim.N, dtype=wp.float64, device=dev)
+        self.inside = wp.zeros(sim.N, dtype=wp.int32, device=dev)
+        self.last_added_mass = float("nan")
+
+    def step(self):
+        sim, b, dev = self.sim, self.body, self.sim.device
+        dt, t, N, G = sim.dt, sim.time, sim.N, sim.G
+        now, later = self.shape(t), self.shape(t + dt)
+        b.place(self.y, now)
+        w = edge_velocity(now, later, dt, b.wall_edge, b.wall_frac)
+        x, re, nbr, count, n0, lam = sim.x, sim.re, sim.nbr, sim.count, sim.n0, sim.lam
+        ghost_vec = [sim.ghost_src, sim.ghost_scale, sim.ghost_shift, N]
+        wp.launch(K.ghost_vectors, G, [sim.u] + ghost_vec, device=dev)
+        wp.launch(K.viscous_predictor, N, [x, re, nbr, count, n0, lam, sim.u, sim.nu, sim.force,
+                                           dt, sim.u_star], device=dev)
+        wp.launch(K.ghost_vectors, G, [sim.u_star] + ghost_vec, device=dev)
+        v_new, p, self.last_added_mass, residual = b.implicit_pressure(sim.u_star, w, self.v, dt)
+        sim.p_host.numpy()[:] = p
+        wp.copy(sim.p, sim.p_host, count=N)
+        wp.launch(K.ghost_scalars, G, [sim.p, sim.ghost_src, N], device=dev)
+        wp.launch(K.projection, N, [x, re, nbr, count, n0, sim.p, sim.u_star, dt / sim.rho,
+                                    sim.u_proj], device=dev)
+        wp.launch(K.ghost_vectors, G, [sim.u_proj] + ghost_vec, device=dev)
+        wp.launch(K.divergence, N, [x, re, nbr, count, n0, sim.u_proj, sim.div_after],
+                  device=dev)
+        # the particles move; the body moves; collisions; ghosts of the moved particles
+        g = sim.grid
+        wp.launch(K.advect_in_box, N, [x, sim.u_proj, dt, wp.vec2d(*g.lo), wp.vec2d(*g.hi),
+                                       int(g.periodic[0]), int(g.periodic[1]), self.x_moved,
+                                       self.u_moved], device=dev)
+        wp.launch(KB.hide_inactive, N, [sim.active, self.x_moved], device=dev)
+        self.y += dt * v_new
+        self.v = v_new
+        world = wp.array(later + b.origin + [0.0, self.y], dtype=wp.vec2d, device=dev)
+        wall_v = wp.vec2d(0.0, v_new)
+        wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world, wall_v],
+                  device=dev)
+        wp.launch(K.ghost_positions, G, [self.x_moved, sim.ghost_src, sim.ghost_mirror,
+                                         sim.ghost_offset, N], device=dev)
+        wp.launch(K.ghost_vectors, G, [self.u_moved] + ghost_vec, device=dev)
+        # wall elements at the new place are samples of the wall velocity (no-slip)
+        wx, _, _, wk, wf = wall_elements(later + b.origin + [0.0, self.y], b.wall_spacing)
+        vel = edge_velocity(later, self.shape(t + 2 * dt), dt, wk, wf) + [0.0, v_new]
+        total = N + G + len(wx)
+        if total > self.x_moved.shape[0]:
+            raise BodyError("too many wall elements for the allocated samples")
+        wp.copy(self.x_moved, wp.array(wx, dtype=wp.vec2d, device=dev), dest_offset=N + G,
+                count=len(wx))
+        wp.copy(self.u_moved, wp.array(vel, dtype=wp.vec2d, device=dev), dest_offset=N + G,
+                count=len(wx))
+        wp.launch(K.to_grid_points, total, [self.x_moved, self.points], device=dev)
+        sim.moved_hash.build(self.points[:total], radius=float(sim.remap_radius))
+        wp.launch(KB.classify_nodes, N, [x, world, b.margin, self.active_new,
+                                         self.distance_new], device=dev)
+        near = (self.distance_new.numpy() < sim.remap_radius * 1.01 + b.margin).astype(np.int32)
+        sim.near.assign(near)
+        remap = K.remap_mls2 if sim.scene.method.remap == "mls2" else K.remap_shepard
+        wp.launch(remap, N, [sim.moved_hash.id, self.x_moved, self.u_moved, x, sim.remap_radius,
+                             world, sim.near, sim.u], device=dev)
+        wp.launch(KB.set_inactive_velocity, N, [self.active_new, wall_v, sim.u], device=dev)
+        # check: no particle ended inside the body
+        moved = self.x_moved.numpy()[:N]
+        from matplotlib.path import Path as MplPath
+        inside = int(MplPath(later + b.origin + [0.0, self.y]).contains_points(moved).sum())
+        sim.time += dt
+        sim.step_index += 1
+        return dict(time=sim.time, y=self.y, v=self.v, added_mass=self.last_added_mass,
+                    residual=residual, inside=inside,
+                    max_speed=float(np.abs(sim.velocity()).max()))

@@ -8,7 +8,7 @@ allocate nothing and import nothing of jellywarp.
 import warp as wp
 
 from .fluid import weight
-from .geometry import cross2, crosses_contour, distance_to_segment
+from .geometry import crosses_contour, distance_to_segment, winding_number
 
 ZERO = wp.constant(wp.float64(0.0))
 ONE = wp.constant(wp.float64(1.0))
@@ -24,19 +24,11 @@ def classify_nodes(x: wp.array(dtype=wp.vec2d), contour: wp.array(dtype=wp.vec2d
     i = wp.tid()
     p = x[i]
     m = contour.shape[0]
-    winding = int(0)
     dmin = wp.float64(1.0e300)
     for k in range(m):
-        a = contour[k]
-        b = contour[(k + 1) % m]
-        dmin = wp.min(dmin, distance_to_segment(p, a, b))
-        if a[1] <= p[1]:
-            if b[1] > p[1] and cross2(b - a, p - a) > ZERO:
-                winding += 1
-        elif b[1] <= p[1] and cross2(b - a, p - a) < ZERO:
-            winding -= 1
+        dmin = wp.min(dmin, distance_to_segment(p, contour[k], contour[(k + 1) % m]))
     distance[i] = dmin
-    if winding != 0 or dmin < margin:
+    if winding_number(p, contour) != 0 or dmin < margin:
         active[i] = 0
     else:
         active[i] = 1
@@ -143,3 +135,53 @@ def scatter_wall_flux(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=w
     k = wp.tid()
     for n in range(count[k]):
         wp.atomic_add(source, index[k, n], psi[k, n] * flux[k] / cell_area)
+
+
+@wp.kernel
+def reflect_off_contour(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d),
+                        contour: wp.array(dtype=wp.vec2d), wall_velocity: wp.vec2d):
+    """Elastic collision with the bell (sec. 4): a moved particle that ended inside the contour
+    is mirrored across the nearest edge, and its velocity relative to the wall (moving at
+    ``wall_velocity`` [m/s]) has its normal component reversed. A mirror image that is still
+    inside (a concave corner) is put just outside the nearest point instead."""
+    i = wp.tid()
+    p = x[i]
+    if winding_number(p, contour) == 0:
+        return
+    m = contour.shape[0]
+    best = wp.float64(1.0e300)
+    c = p
+    n = wp.vec2d(ZERO, ZERO)
+    for k in range(m):
+        a = contour[k]
+        b = contour[(k + 1) % m]
+        d = distance_to_segment(p, a, b)
+        if d < best:
+            best = d
+            ab = b - a
+            t = wp.clamp(wp.dot(p - a, ab) / wp.dot(ab, ab), ZERO, ONE)
+            c = a + ab * t
+            n = wp.normalize(wp.vec2d(ab[1], -ab[0]))
+    q = p + n * (wp.float64(2.0) * wp.dot(c - p, n))
+    if winding_number(q, contour) != 0:
+        q = c + n * wp.float64(1.0e-9)
+    v = u[i] - wall_velocity
+    u[i] = u[i] - n * (wp.float64(2.0) * wp.min(wp.dot(v, n), ZERO))
+    x[i] = q
+
+
+@wp.kernel
+def hide_inactive(active: wp.array(dtype=wp.int32), x: wp.array(dtype=wp.vec2d)):
+    """Inactive nodes carry no water: their moved particle is sent far away from every node."""
+    i = wp.tid()
+    if active[i] == 0:
+        x[i] = wp.vec2d(wp.float64(1.0e9), wp.float64(1.0e9))
+
+
+@wp.kernel
+def set_inactive_velocity(active: wp.array(dtype=wp.int32), velocity: wp.vec2d,
+                          u: wp.array(dtype=wp.vec2d)):
+    """Nodes under the bell move with it [m/s]."""
+    i = wp.tid()
+    if active[i] == 0:
+        u[i] = velocity

@@ -51,3 +51,19 @@ def crosses_contour(p: wp.vec2d, q: wp.vec2d, contour: wp.array(dtype=wp.vec2d))
         if segments_cross(p, q, contour[e], contour[(e + 1) % m]):
             hit = True
     return hit
+
+
+@wp.func
+def winding_number(p: wp.vec2d, contour: wp.array(dtype=wp.vec2d)) -> int:
+    """Winding number of the closed polygon ``contour`` about p (non-zero: p is inside)."""
+    m = contour.shape[0]
+    winding = int(0)
+    for k in range(m):
+        a = contour[k]
+        b = contour[(k + 1) % m]
+        if a[1] <= p[1]:
+            if b[1] > p[1] and cross2(b - a, p - a) > ZERO:
+                winding += 1
+        elif b[1] <= p[1] and cross2(b - a, p - a) < ZERO:
+            winding -= 1
+    return winding
