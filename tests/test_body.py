@@ -60,3 +60,38 @@ def test_body_nodes_and_pairs():
         js = nbr[i, : count[i]]
         assert act[js[js < sim.N]].all()
     assert (count[~act] == 0).all()
+
+
+def test_struck_cylinder_coasts_and_no_particle_enters_it():
+    """A cylinder struck to 1 cm/s in still water: the first step shares its momentum with the
+    added mass, then it coasts, slowing as the box's far wall nears, with step-to-step changes
+    below 4% of its speed (measured at most 3.1%, early on; nodes switching on and off under
+    its edge make it jitter); no
+    moved particle ends a step inside it."""
+    from jellywarp.body import MovingBody
+    sim = FluidSimulation(load_scene(SCENES / "still_water.toml", ["domain.resolution=[40, 40]"]),
+                          "cpu")
+    sim.dt = 0.1
+    c = circle(R, 64)
+    moving = MovingBody(sim, lambda t: c, (0.1, 0.1), v0=0.01)
+    records = [moving.step() for _ in range(20)]
+    v = np.array([r["v"] for r in records])
+    expected_v1 = moving.mass * 0.01 / (moving.mass + sim.rho * np.pi * R**2
+                                         * confinement_factor(R, BOX))
+    assert v[0] == pytest.approx(expected_v1, rel=0.05)
+    assert np.abs(np.diff(v[1:])).max() < 0.04 * v[0]
+    assert 0.8 * v[0] < v[-1] < v[0]
+    assert sum(r["inside"] for r in records) == 0
+    assert records[-1]["y"] == pytest.approx(v.sum() * sim.dt, rel=1e-12)
+
+
+def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still():
+    from jellywarp.body import MovingBody
+    sim = FluidSimulation(load_scene(SCENES / "still_water.toml", ["domain.resolution=[40, 40]"]),
+                          "cpu")
+    sim.dt = 0.1
+    c = circle(R, 64)
+    moving = MovingBody(sim, lambda t: c, (0.1, 0.1))
+    for _ in range(10):
+        r = moving.step()
+    assert abs(r["y"]) < 1e-6 and np.abs(sim.velocity()).max() < 1e-6
