@@ -402,32 +402,43 @@ def quadratic_basis(d: wp.vec2d) -> vec6d:
 
 
 @wp.func
-def solve_spd6(m: mat66d, b: vec6d) -> vec6d:
-    """Solve m a = b for a symmetric positive definite 6x6 m (Cholesky, in place)."""
+def cholesky6(m: mat66d) -> mat66d:
+    """Lower Cholesky factor of a symmetric 6x6 m; a non-positive pivot is left as zero."""
     for c in range(6):
         s = m[c, c]
         for k in range(c):
             s -= m[c, k] * m[c, k]
-        d = wp.sqrt(wp.max(s, wp.float64(1.0e-300)))
+        d = ZERO
+        if s > ZERO:
+            d = wp.sqrt(s)
         m[c, c] = d
         for r in range(c + 1, 6):
             t = m[r, c]
             for k in range(c):
                 t -= m[r, k] * m[c, k]
-            m[r, c] = t / d
+            if d > ZERO:
+                m[r, c] = t / d
+            else:
+                m[r, c] = ZERO
+    return m
+
+
+@wp.func
+def cholesky_solve6(l: mat66d, b: vec6d) -> vec6d:
+    """Solve L L^T a = b with L from cholesky6 (all pivots positive)."""
     y = vec6d()
     for r in range(6):
         t = b[r]
         for k in range(r):
-            t -= m[r, k] * y[k]
-        y[r] = t / m[r, r]
+            t -= l[r, k] * y[k]
+        y[r] = t / l[r, r]
     a = vec6d()
     for rr in range(6):
         r = 5 - rr
         t = y[r]
         for k in range(r + 1, 6):
-            t -= m[k, r] * a[k]
-        a[r] = t / m[r, r]
+            t -= l[k, r] * a[k]
+        a[r] = t / l[r, r]
     return a
 
 
@@ -441,7 +452,8 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
 
     Exact for quadratic fields, so it adds no numerical viscosity at leading order. The fit is
     done relative to the particles' weighted mean velocity, which keeps its round-off small.
-    Samples hidden by the contour are left out as in remap_shepard.
+    Samples hidden by the contour are left out as in remap_shepard. A node whose samples
+    cannot determine a quadratic keeps their weighted mean (Shepard's value).
     """
     i = wp.tid()
     xi = nodes[i]
@@ -470,8 +482,16 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
             du = u_moved[j] - mean
             bx += p * (w * du[0])
             by += p * (w * du[1])
-    ax = solve_spd6(m, bx)
-    ay = solve_spd6(m, by)
+    # A node whose samples cannot fix a quadratic (too few, or all on a line, as beside a body)
+    # keeps the weighted mean, Shepard's value: the smallest pivot of the fit, relative to its
+    # diagonal entry, must exceed 1e-10.
+    l = cholesky6(m)
+    for c in range(6):
+        if l[c, c] * l[c, c] <= wp.float64(1.0e-10) * m[c, c]:
+            u_nodes[i] = mean
+            return
+    ax = cholesky_solve6(l, bx)
+    ay = cholesky_solve6(l, by)
     u_nodes[i] = mean + wp.vec2d(ax[0], ay[0])
 
 
