@@ -1,8 +1,10 @@
 """A body immersed in the node grid of a FluidSimulation, moving in y (paper sec. 4; DESIGN.md,
-step 8). Work in progress toward the swimming bell: what exists is the body's placement (which
-nodes are water, which operator pairs it cuts), the conservative wall flux, and the implicit
-body-velocity pressure solve that gives the added mass; the time step with a moving body (the
-move, reflection off the bell, remap, domain following) is not built yet.
+step 8). Work in progress toward the swimming bell: the body's placement (which nodes are
+water, which operator pairs it cuts), the conservative wall flux, the implicit body-velocity
+pressure solve that gives the added mass, and a time step (MovingBody) with reflection off the
+body and a remap that sees no sample through it. Not yet: r_e growth and a viscous wall stress
+near the body, the eqs. 10-12 force report, a domain that follows the bell, and the wiring
+into scenes, `jellywarp run` and run.h5.
 
 The pressure is linear in the new body velocity V (P = P_a + V P_b): the wall flux that the cut
 MPS stencils miss, (u* - W).n ds per wall element with W = w + V e_y, is scattered to the nodes
