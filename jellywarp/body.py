@@ -15,6 +15,7 @@ V = (m V_n / dt + F_a) / (m / dt - F_b), and the added mass is m_a = -dt F_b (it
 
 import numpy as np
 import warp as wp
+from matplotlib.path import Path as MplPath
 
 from jellywarp.bell import polygon_area
 from jellywarp.kernels import bell as KB
@@ -91,8 +92,8 @@ class ImmersedBody:
                    self.stencil_count], device=dev)
         mw = len(self.wall_x)
         if mw > self.wall_points_count:
-            raise BodyError(f"the contour needs {mw} wall elements, more than the {self.wall_points_count} "
-                            "allocated: raise ImmersedBody's capacity")
+            raise BodyError(f"the contour needs {mw} wall elements, more than the "
+                            f"{self.wall_points_count} allocated: raise ImmersedBody's capacity")
         if self.stencil_count.numpy()[:mw].min() == 0:
             raise BodyError("a wall element sees no water node: the body is too close to a "
                             "wall or thinner than the node spacing")
@@ -279,7 +280,6 @@ class MovingBody:
         wp.launch(KB.set_inactive_velocity, N, [self.active_new, wall_v, sim.u], device=dev)
         # check: no particle ended inside the body
         moved = self.x_moved.numpy()[:N]
-        from matplotlib.path import Path as MplPath
         inside = int(MplPath(later + b.origin + [0.0, self.y]).contains_points(moved).sum())
         sim.time += dt
         sim.step_index += 1

@@ -12,8 +12,8 @@ The pressure lives on the fixed node grid, so the matrix of eq. 9 does not chang
 step while the set of nodes does not: it is assembled on the device once, factored once, and
 each step is a back-substitution. A domain with no open boundary leaves eq. 9 singular (P is
 defined up to a constant): the level is pinned by bordering the matrix with a row and column of
-a constant c (c = mean |diagonal|), i.e. the constraint sum(P) = 0 with a Lagrange multiplier that also absorbs the part of
-the right side the Neumann problem cannot satisfy.
+a constant c (c = mean |diagonal|), i.e. the constraint sum(P) = 0 with a Lagrange multiplier
+that also absorbs the part of the right side the Neumann problem cannot satisfy.
 """
 
 import math

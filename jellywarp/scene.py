@@ -159,7 +159,8 @@ def _check_value(name: str, value, typ, meta):
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)) or (
             typ is int and not isinstance(value, int)):
-        raise SceneError(f"{name} = {_show(value)}: expected {'an integer' if typ is int else 'a number'}")
+        expected = "an integer" if typ is int else "a number"
+        raise SceneError(f"{name} = {_show(value)}: expected {expected}")
     value = typ(value)
     if typ is float and not math.isfinite(value):
         raise SceneError(f"{name} = {_show(value)}: expected a finite number")

@@ -1,7 +1,6 @@
 """Kernels against a brute-force NumPy reference and against analytic values (eqs. 2-5, 7, 9)."""
 
 import numpy as np
-import pytest
 import warp as wp
 
 from jellywarp.kernels import fluid as K
