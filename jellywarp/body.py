@@ -219,7 +219,6 @@ class MovingBody:
         self.points = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.active_new = wp.zeros(sim.N, dtype=wp.int32, device=dev)
         self.distance_new = wp.zeros(sim.N, dtype=wp.float64, device=dev)
-        self.inside = wp.zeros(sim.N, dtype=wp.int32, device=dev)
         self.last_added_mass = float("nan")
 
     def step(self):
