@@ -203,14 +203,17 @@ class MovingBody:
     predictor; eq. 9 with the wall flux, implicit in the body velocity; projection; the
     particles' move, reflected off the body at its new place; remap with the wall elements as
     samples of the wall velocity (no-slip) and nothing seen through the body; nodes under the
-    body take its velocity. Work in progress: no r_e growth near the body, no viscous wall
-    stress, no following domain.
+    body take its velocity. With ``follow`` the grid follows the body by whole rows
+    (recentre), so the body can swim farther than the box is long. Work in progress: no r_e
+    growth near the body, no viscous wall stress.
     """
 
-    def __init__(self, sim, shape, origin, v0: float = 0.0, **body_options):
-        self.sim, self.shape = sim, shape
+    def __init__(self, sim, shape, origin, v0: float = 0.0, follow: bool = False,
+                 **body_options):
+        self.sim, self.shape, self.follow = sim, shape, follow
         self.body = ImmersedBody(sim, shape(0.0), origin, **body_options)
         self.y, self.v = 0.0, v0
+        self.domain_shift = 0.0   # how far the grid has been moved along y to follow [m]
         self.mass = self.body.mass
         n = sim.N + sim.G + self.body.wall_points_count
         dev = sim.device
@@ -220,6 +223,28 @@ class MovingBody:
         self.active_new = wp.zeros(sim.N, dtype=wp.int32, device=dev)
         self.distance_new = wp.zeros(sim.N, dtype=wp.float64, device=dev)
         self.last_added_mass = float("nan")
+
+    def recentre(self) -> int:
+        """Follow the body: once it has moved a whole row or more along y, move the node grid
+        (and the box with it) by those rows. The rows behind leave with the wake, the rows
+        ahead enter at rest; the water keeps its velocity at the same place in the world.
+        Returns the number of rows moved."""
+        sim = self.sim
+        h = sim.grid.spacing[1]
+        rows = int(np.floor(self.y / h)) if self.y > 0 else int(np.ceil(self.y / h))
+        if rows == 0:
+            return 0
+        nx, ny = sim.grid.nx, sim.grid.ny
+        u = sim.velocity().reshape(ny, nx, 2)
+        moved = np.zeros_like(u)
+        if rows > 0:
+            moved[: ny - rows] = u[rows:]
+        else:
+            moved[-rows:] = u[: ny + rows]
+        sim.u.assign(np.concatenate([moved.reshape(-1, 2), np.zeros((sim.G, 2))]))
+        self.y -= rows * h
+        self.domain_shift += rows * h
+        return rows
 
     def step(self):
         sim, b, dev = self.sim, self.body, self.sim.device
@@ -282,6 +307,9 @@ class MovingBody:
         inside = int(MplPath(later + b.origin + [0.0, self.y]).contains_points(moved).sum())
         sim.time += dt
         sim.step_index += 1
-        return dict(time=sim.time, y=self.y, v=self.v, added_mass=self.last_added_mass,
+        if self.follow:
+            self.recentre()
+        return dict(time=sim.time, y=self.y + self.domain_shift, v=self.v,
+                    added_mass=self.last_added_mass,
                     residual=residual, inside=inside,
                     max_speed=float(np.abs(sim.velocity()).max()))

@@ -95,3 +95,21 @@ def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still():
     for _ in range(10):
         r = moving.step()
     assert abs(r["y"]) < 1e-6 and np.abs(sim.velocity()).max() < 1e-6
+
+
+def test_recentre_moves_the_grid_by_whole_rows_and_keeps_the_water_in_place():
+    from jellywarp.body import MovingBody
+    sim = FluidSimulation(load_scene(SCENES / "still_water.toml", ["domain.resolution=[40, 40]"]),
+                          "cpu")
+    c = circle(R, 64)
+    moving = MovingBody(sim, lambda t: c, (0.1, 0.1), follow=True)
+    x = sim.nodes()
+    field = np.stack([np.sin(40 * x[:, 1]), x[:, 0] * x[:, 1]], axis=1)
+    sim.u.assign(np.concatenate([field, np.zeros((sim.G, 2))]))
+    h = sim.grid.spacing[1]
+    moving.y = 2.5 * h
+    assert moving.recentre() == 2
+    assert moving.y == pytest.approx(0.5 * h) and moving.domain_shift == pytest.approx(2 * h)
+    u = sim.velocity().reshape(40, 40, 2)
+    np.testing.assert_array_equal(u[:38], field.reshape(40, 40, 2)[2:])
+    assert np.all(u[38:] == 0)

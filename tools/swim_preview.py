@@ -1,8 +1,9 @@
 """Preview of the coupling in progress (issue 3): the default [bell] stroke swimming in the
 still-water box through jellywarp.body.MovingBody, before `jellywarp run` takes [bell] scenes.
 
-    .venv/bin/python tools/swim_preview.py RESOLUTION CYCLES STEPS_PER_CYCLE
+    .venv/bin/python tools/swim_preview.py RESOLUTION CYCLES STEPS_PER_CYCLE [follow]
     .venv/bin/python tools/swim_preview.py 100 10 40
+    .venv/bin/python tools/swim_preview.py 50 30 40 follow     # the grid follows the bell
 
 Prints the state every quarter cycle and the distance swum in each cycle [m].
 """
@@ -20,7 +21,7 @@ from jellywarp.fluid import FluidSimulation
 from jellywarp.scene import Bell, load_scene
 
 
-def main(resolution: int, cycles: int, steps_per_cycle: int) -> None:
+def main(resolution: int, cycles: int, steps_per_cycle: int, follow: bool = False) -> None:
     quiet_warp()
     scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / "still_water.toml",
                        [f"domain.resolution=[{resolution},{resolution}]"])
@@ -28,7 +29,7 @@ def main(resolution: int, cycles: int, steps_per_cycle: int) -> None:
     bell = Bell()
     kinematics = BellKinematics(bell)
     sim.dt = (bell.t_cont + bell.t_exp) / steps_per_cycle
-    body = MovingBody(sim, kinematics.contour, bell.position)
+    body = MovingBody(sim, kinematics.contour, bell.position, follow=follow)
     t0 = time.perf_counter()
     y = []
     for step in range(cycles * steps_per_cycle):
@@ -43,4 +44,4 @@ def main(resolution: int, cycles: int, steps_per_cycle: int) -> None:
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:4]))
+    main(*(int(a) for a in sys.argv[1:4]), follow=sys.argv[4:5] == ["follow"])
