@@ -2,8 +2,8 @@
 step 8). Work in progress toward the swimming bell: the body's placement (which nodes are
 water, which operator pairs it cuts), the conservative wall flux, the implicit body-velocity
 pressure solve that gives the added mass, and a time step (MovingBody) with reflection off the
-body and a remap that sees no sample through it. Not yet: r_e growth and a viscous wall stress
-near the body, the eqs. 10-12 force report, a domain that follows the bell, and the wiring
+body, a remap that sees no sample through it, and a grid that follows the body. Not yet: r_e
+growth and a viscous wall stress near the body, the eqs. 10-12 force report, and the wiring
 into scenes, `jellywarp run` and run.h5.
 
 The pressure is linear in the new body velocity V (P = P_a + V P_b): the wall flux that the cut
