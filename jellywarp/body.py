@@ -75,9 +75,7 @@ class ImmersedBody:
         wp.launch(KB.classify_nodes, sim.N, [sim.x, self.contour, self.margin, sim.active,
                                              self.distance], device=dev)
         wp.copy(self.active_ext, sim.active, count=sim.N)
-        overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-        wp.launch(K.find_neighbours, sim.N, [sim.node_hash.id, sim.grid_points, sim.x, sim.re,
-                                             sim.nbr, sim.count, overflow], device=dev)
+        sim.find_neighbours()
         # a node farther than this from the contour has no pair through it nor to a margin node
         reach = float(sim.re.numpy().max()) * 1.01 + self.margin
         wp.launch(KB.prune_crossing_pairs, sim.N, [sim.x, self.contour, reach, self.distance,
@@ -252,26 +250,13 @@ class MovingBody:
         now, later = self.shape(t), self.shape(t + dt)
         b.place(self.y, now)
         w = edge_velocity(now, later, dt, b.wall_edge, b.wall_frac)
-        x, re, nbr, count, n0, lam = sim.x, sim.re, sim.nbr, sim.count, sim.n0, sim.lam
+        x = sim.x
         ghost_vec = [sim.ghost_src, sim.ghost_scale, sim.ghost_shift, N]
-        wp.launch(K.ghost_vectors, G, [sim.u] + ghost_vec, device=dev)
-        wp.launch(K.viscous_predictor, N, [x, re, nbr, count, n0, lam, sim.u, sim.nu, sim.force,
-                                           dt, sim.u_star], device=dev)
-        wp.launch(K.ghost_vectors, G, [sim.u_star] + ghost_vec, device=dev)
+        sim.predict()
         v_new, p, self.last_added_mass, residual = b.implicit_pressure(sim.u_star, w, self.v, dt)
-        sim.p_host.numpy()[:] = p
-        wp.copy(sim.p, sim.p_host, count=N)
-        wp.launch(K.ghost_scalars, G, [sim.p, sim.ghost_src, N], device=dev)
-        wp.launch(K.projection, N, [x, re, nbr, count, n0, sim.p, sim.u_star, dt / sim.rho,
-                                    sim.u_proj], device=dev)
-        wp.launch(K.ghost_vectors, G, [sim.u_proj] + ghost_vec, device=dev)
-        wp.launch(K.divergence, N, [x, re, nbr, count, n0, sim.u_proj, sim.div_after],
-                  device=dev)
+        sim.project(p)
         # the particles move; the body moves; collisions; ghosts of the moved particles
-        g = sim.grid
-        wp.launch(K.advect_in_box, N, [x, sim.u_proj, dt, wp.vec2d(*g.lo), wp.vec2d(*g.hi),
-                                       int(g.periodic[0]), int(g.periodic[1]), self.x_moved,
-                                       self.u_moved], device=dev)
+        sim.advect(self.x_moved, self.u_moved)
         wp.launch(KB.hide_inactive, N, [sim.active, self.x_moved], device=dev)
         self.y += dt * v_new
         self.v = v_new

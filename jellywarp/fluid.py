@@ -162,17 +162,21 @@ class FluidSimulation:
         width = int(math.pi * (self.re_max / self.h) ** 2 * 1.3) + 8
         self.nbr = wp.zeros((N, width), dtype=wp.int32, device=dev)
         self.count = wp.zeros(N, dtype=wp.int32, device=dev)
-        overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-        self._launch(K.find_neighbours, N, [self.node_hash.id, self.grid_points, self.x, self.re,
-                                            self.nbr, self.count, overflow])
-        if overflow.numpy()[0]:
-            raise RuntimeError(f"neighbour lists overflowed ({overflow.numpy()[0]} pairs lost)")
+        self.find_neighbours()
         self.n0 = wp.zeros(N, dtype=wp.float64, device=dev)
         self._launch(K.number_density, N, [self.x, self.re, self.nbr, self.count, self.n0])
         self.lam = wp.zeros(N, dtype=wp.float64, device=dev)
         continuum = int(self.scene.method.laplacian_lambda == "continuum")
         self._launch(K.laplacian_lambda, N, [self.x, self.re, self.nbr, self.count, continuum,
                                              self.lam])
+
+    def find_neighbours(self) -> None:
+        """(Re)build every node's neighbour list within its r_e from the fixed node hash grid."""
+        overflow = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self._launch(K.find_neighbours, self.N, [self.node_hash.id, self.grid_points, self.x,
+                                                 self.re, self.nbr, self.count, overflow])
+        if overflow.numpy()[0]:
+            raise RuntimeError(f"neighbour lists overflowed ({overflow.numpy()[0]} pairs lost)")
 
     def assemble_pressure_matrix(self) -> sp.csr_matrix:
         """Eq. 9's left side assembled on the device, bordered to pin the level; CSR on the host.
@@ -206,16 +210,43 @@ class FluidSimulation:
         self.timings[phase] += now - t
         return now
 
+    def predict(self) -> None:
+        """Step 1, the viscous predictor: u* = u + dt (nu <lap u> + f), ghosts filled."""
+        N, G = self.N, self.G
+        ghost_vec = [self.ghost_src, self.ghost_scale, self.ghost_shift, N]
+        self._launch(K.ghost_vectors, G, [self.u] + ghost_vec)
+        self._launch(K.viscous_predictor, N, [self.x, self.re, self.nbr, self.count, self.n0,
+                                              self.lam, self.u, self.nu, self.force, self.dt,
+                                              self.u_star])
+        self._launch(K.ghost_vectors, G, [self.u_star] + ghost_vec)
+
+    def project(self, pressure: np.ndarray) -> None:
+        """Step 3, eq. 8: u** = u* - dt/rho <grad P> for node pressures (N,), and div u**."""
+        N, G = self.N, self.G
+        self.p_host.numpy()[:] = pressure
+        wp.copy(self.p, self.p_host, count=N)
+        self._launch(K.ghost_scalars, G, [self.p, self.ghost_src, N])
+        self._launch(K.projection, N, [self.x, self.re, self.nbr, self.count, self.n0, self.p,
+                                       self.u_star, self.dt / self.rho, self.u_proj])
+        self._launch(K.ghost_vectors, G, [self.u_proj, self.ghost_src, self.ghost_scale,
+                                          self.ghost_shift, N])
+        self._launch(K.divergence, N, [self.x, self.re, self.nbr, self.count, self.n0,
+                                       self.u_proj, self.div_after])
+
+    def advect(self, x_moved, u_moved) -> None:
+        """Step 4: the real particles moved by dt u**, reflected at the box walls."""
+        g = self.grid
+        self._launch(K.advect_in_box, self.N, [self.x, self.u_proj, self.dt, wp.vec2d(*g.lo),
+                                               wp.vec2d(*g.hi), int(g.periodic[0]),
+                                               int(g.periodic[1]), x_moved, u_moved])
+
     def step(self) -> StepRecord:
         N, G, NG, dt = self.N, self.G, self.N + self.G, self.dt
-        x, re, nbr, count, n0, lam = self.x, self.re, self.nbr, self.count, self.n0, self.lam
+        x, re, nbr, count, n0 = self.x, self.re, self.nbr, self.count, self.n0
         ghost_vec = [self.ghost_src, self.ghost_scale, self.ghost_shift, N]
         t = time.perf_counter()
         # 1. viscous predictor
-        self._launch(K.ghost_vectors, G, [self.u] + ghost_vec)
-        self._launch(K.viscous_predictor, N, [x, re, nbr, count, n0, lam, self.u, self.nu,
-                                              self.force, dt, self.u_star])
-        self._launch(K.ghost_vectors, G, [self.u_star] + ghost_vec)
+        self.predict()
         t = self._tick("rest", t)
         # 2. pressure Poisson, eq. 9
         self._launch(K.pressure_rhs, N, [x, re, nbr, count, n0, self.u_star, self.rho / dt,
@@ -224,20 +255,11 @@ class FluidSimulation:
         t = self._tick("assembly", t)
         sol = self.solver.solve(rhs)
         residual = relative_residual(self.matrix, sol, rhs)
-        self.p_host.numpy()[:] = sol[:N]
-        wp.copy(self.p, self.p_host, count=N)
         t = self._tick("solve", t)
         # 3. projection, eq. 8
-        self._launch(K.ghost_scalars, G, [self.p, self.ghost_src, N])
-        self._launch(K.projection, N, [x, re, nbr, count, n0, self.p, self.u_star, dt / self.rho,
-                                       self.u_proj])
-        self._launch(K.ghost_vectors, G, [self.u_proj] + ghost_vec)
-        self._launch(K.divergence, N, [x, re, nbr, count, n0, self.u_proj, self.div_after])
+        self.project(sol[:N])
         # 4. Lagrangian move
-        g = self.grid
-        self._launch(K.advect_in_box, N, [x, self.u_proj, dt, wp.vec2d(*g.lo), wp.vec2d(*g.hi),
-                                          int(g.periodic[0]), int(g.periodic[1]),
-                                          self.x_moved, self.u_moved])
+        self.advect(self.x_moved, self.u_moved)
         self._launch(K.ghost_positions, G, [self.x_moved, self.ghost_src, self.ghost_mirror,
                                             self.ghost_offset, N])
         self._launch(K.ghost_vectors, G, [self.u_moved] + ghost_vec)
@@ -251,6 +273,7 @@ class FluidSimulation:
                                 self.remap_radius, self.no_contour, self.near, self.u])
         # diagnostics
         self.diag.zero_()
+        g = self.grid
         self._launch(K.step_diagnostics, N, [self.u, self.div_before, self.div_after, self.active,
                                              g.spacing[0] * g.spacing[1], self.rho, self.diag])
         ke, umax, div0, div1 = self.diag.numpy()

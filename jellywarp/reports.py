@@ -179,6 +179,7 @@ def benchmark(args) -> int:
               f"{1e3 * sim.setup_timings['assembly']:>7.1f} {1e3 * sim.setup_timings['factor']:>8.1f}",
               flush=True)
     print("neighbours: hash grid of the moved particles; assembly: right side of eq. 9 and its "
-          "copy to the host; solve: UMFPACK back-substitution, residual and copy back; rest: "
-          "viscous term, projection, move, remap, diagnostics. matrix/factor: once per run.")
+          "copy to the host; solve: UMFPACK back-substitution and residual; rest: the "
+          "pressure's copy back, viscous term, projection, move, remap, diagnostics. "
+          "matrix/factor: once per run.")
     return 0
