@@ -105,24 +105,32 @@ def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
 class BellKinematics:
     """The prescribed stroke of a bell (sec. 3 and 6, steps 2-3), in the bell's own frame.
 
-    At gait phase s the contour is the rest contour mapped by P + s f(P) (the thin-plate map is
-    linear in its heights, so phase s is s times the full-contraction map), fitted with a
-    cardinal spline, resampled evenly from the same start node, and offset along its normals
-    to keep the rest area. The bending energy at phase s is s^2 times that of the full map.
+    At gait phase s the contour is the evenly resampled ellipse contour E mapped by P + s f(P)
+    (the thin-plate map is linear in its heights, so phase s is s times the full-contraction
+    map), fitted with a cardinal spline, resampled evenly from the same start node, and offset
+    along its normals to keep E's area. Phase 0 goes the same way (``rest``), so the stroke
+    has no jump where a cycle starts. The bending energy at phase s is s^2 times that of the
+    full map.
+
+    The nodes are re-inserted evenly every step (sec. 6, step 3), so they slide along the
+    contour: only the normal part of their velocity belongs to the bell's motion (the paper
+    discards the tangential part, sec. 4); ``wall_velocity`` and ``max_normal_speed`` keep the
+    normal part alone.
     """
 
     def __init__(self, bell):
         from jellywarp.rbf import anchors, stroke_map
         self.bell = bell
         self.shape = BellShape(bell.diameter, bell.height, bell.thickness, bell.nodes)
-        self.rest = rest_contour(self.shape)
-        self.area = polygon_area(self.rest)
+        self.ellipse = rest_contour(self.shape)
+        self.area = polygon_area(self.ellipse)
         apex_outer = np.array([0.0, bell.height])
         apex_inner = np.array([0.0, bell.height - bell.thickness])
-        self.map = stroke_map(anchors(self.rest, apex_outer, apex_inner),
+        self.map = stroke_map(anchors(self.ellipse, apex_outer, apex_inner),
                               np.array(bell.rest_controls), np.array(bell.contracted_controls))
-        self._full = self.map.displacement(self.rest)
+        self._full = self.map.displacement(self.ellipse)
         self.full_bending_energy = self.map.bending_energy()
+        self.rest = self.contour_at_phase(0.0)
 
     def phase(self, t: float) -> float:
         from jellywarp.rbf import gait_phase
@@ -130,17 +138,25 @@ class BellKinematics:
 
     def contour_at_phase(self, s: float) -> np.ndarray:
         """(M, 2) contour [m] at phase s in [0, 1]."""
-        if s == 0.0:
-            return self.rest.copy()
-        return keep_area(resample_contour(self.rest + s * self._full), self.area)
+        return keep_area(resample_contour(self.ellipse + s * self._full), self.area)
 
     def contour(self, t: float) -> np.ndarray:
         return self.contour_at_phase(self.phase(t))
 
     def bending_energy(self, t: float) -> float:
-        """h^T A^-1 h of the deformation at time t [m^2] (sec. 5)."""
+        """h^T A^-1 h of the deformation at time t (sec. 5), dimensionless."""
         return self.phase(t) ** 2 * self.full_bending_energy
 
     def wall_velocity(self, t: float, dt: float) -> np.ndarray:
-        """(M, 2) velocity [m/s] of the contour nodes over the step t -> t + dt."""
-        return (self.contour(t + dt) - self.contour(t)) / dt
+        """(M, 2) normal velocity [m/s] of the contour nodes over the step t -> t + dt."""
+        now = self.contour(t)
+        n = outward_normals(now)
+        v = (self.contour(t + dt) - now) / dt
+        return n * np.einsum("ij,ij->i", v, n)[:, None]
+
+    def max_normal_speed(self, samples: int = 400) -> float:
+        """Largest normal speed of a contour node over one cycle [m/s]."""
+        period = self.bell.t_cont + self.bell.t_exp
+        dt = period / samples
+        return max(float(np.abs(np.linalg.norm(self.wall_velocity(k * dt, dt), axis=1)).max())
+                   for k in range(samples))

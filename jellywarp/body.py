@@ -2,9 +2,8 @@
 step 8). Work in progress toward the swimming bell: the body's placement (which nodes are
 water, which operator pairs it cuts), the conservative wall flux, the implicit body-velocity
 pressure solve that gives the added mass, and a time step (MovingBody) with reflection off the
-body, a remap that sees no sample through it, and a grid that follows the body. Not yet: r_e
-growth and a viscous wall stress near the body, the eqs. 10-12 force report, and the wiring
-into scenes, `jellywarp run` and run.h5.
+body, a remap that sees no sample through it, and a grid that follows the body. Not built: r_e
+growth and a viscous wall stress near the body.
 
 The pressure is linear in the new body velocity V (P = P_a + V P_b): the wall flux that the cut
 MPS stencils miss, (u* - W).n ds per wall element with W = w + V e_y, is scattered to the nodes
@@ -13,11 +12,15 @@ F = -sum_k P_k n_k ds_k. One factorization, two back-substitutions, then
 V = (m V_n / dt + F_a) / (m / dt - F_b), and the added mass is m_a = -dt F_b (it must be > 0).
 """
 
+import time
+from dataclasses import dataclass
+
 import numpy as np
 import warp as wp
 from matplotlib.path import Path as MplPath
 
 from jellywarp.bell import polygon_area
+from jellywarp.fluid import SimulationError, StepRecord
 from jellywarp.kernels import bell as KB
 from jellywarp.kernels import fluid as K
 
@@ -145,6 +148,7 @@ class ImmersedBody:
         sol_b = sim.solver.solve(np.append(rhs_b, 0.0))
         residual = max(relative_residual(sim.matrix, sol_a, np.append(rhs_a, 0.0)),
                        relative_residual(sim.matrix, sol_b, np.append(rhs_b, 0.0)))
+        self.last_pressure_a, self.last_pressure_b = sol_a[: sim.N], sol_b[: sim.N]
         f_a, f_b = self._wall_force(sol_a[: sim.N]), self._wall_force(sol_b[: sim.N])
         added_mass = -dt * f_b
         if not added_mass > 0:
@@ -179,6 +183,12 @@ def edge_velocity(now: np.ndarray, later: np.ndarray, dt: float, edge: np.ndarra
     return (1 - f) * v[edge] + f * v[(edge + 1) % len(v)]
 
 
+def normal_part(v: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """(v.n) n for rows of v and unit normals n: the deformation velocity of re-inserted wall
+    nodes, whose tangential part is only their sliding along the contour (sec. 4)."""
+    return n * np.einsum("ij,ij->i", v, n)[:, None]
+
+
 def circle(radius: float, n: int) -> np.ndarray:
     """A CCW polygon of n vertices on a circle of ``radius`` [m] about the origin."""
     t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
@@ -193,6 +203,22 @@ def confinement_factor(radius: float, box: float) -> float:
     return (b2 + radius**2) / (b2 - radius**2)
 
 
+@dataclass
+class BellStepRecord(StepRecord):
+    """A fluid step's record plus the body's: place and velocity [m, m/s] (y of the world,
+    the grid's following included), added mass [kg/m], bending energy (sec. 5), the eqs. 10-12
+    pressure and viscous forces and the wall pressure force that drives the implicit update
+    [N/m], and the number of particles that ended the step inside the body."""
+    body_y: float = 0.0
+    body_v: float = 0.0
+    added_mass: float = 0.0
+    bending_energy: float = 0.0
+    force_wall: float = 0.0
+    force_paper_pressure: float = 0.0
+    force_paper_viscous: float = 0.0
+    inside: int = 0
+
+
 class MovingBody:
     """One time step of water and a body that translates in y and may deform (sec. 4 and 6).
 
@@ -202,25 +228,63 @@ class MovingBody:
     particles' move, reflected off the body at its new place; remap with the wall elements as
     samples of the wall velocity (no-slip) and nothing seen through the body; nodes under the
     body take its velocity. With ``follow`` the grid follows the body by whole rows
-    (recentre), so the body can swim farther than the box is long. Work in progress: no r_e
-    growth near the body, no viscous wall stress.
+    (recentre), so the body can swim farther than the box is long.
+
+    ``drive = "implicit"`` moves the body with the wall pressure force solved implicitly in its
+    velocity; ``"paper"`` with the eqs. 10-12 force of the explicit pressure (the wall moving
+    at the old velocity), V_new = V + dt F / m. Both forces are computed and recorded every
+    step. ``bending_energy(t)``, if given, is recorded too. Not built: r_e growth near the
+    body, a viscous wall stress (no-slip comes from the remap's wall samples alone).
     """
 
+    PHASES = ("placement", "predictor", "pressure", "move", "remap", "diagnostics")
+
     def __init__(self, sim, shape, origin, v0: float = 0.0, follow: bool = False,
+                 drive: str = "implicit", sound_speed: float = 1.0, bending_energy=None,
                  **body_options):
-        self.sim, self.shape, self.follow = sim, shape, follow
+        if drive not in ("implicit", "paper"):
+            raise ValueError(f"drive = {drive!r}: expected implicit or paper")
+        self.sim, self.shape, self.follow, self.drive = sim, shape, follow, drive
+        self.sound_speed = sound_speed
+        self.bending_energy = bending_energy or (lambda t: 0.0)
         self.body = ImmersedBody(sim, shape(0.0), origin, **body_options)
         self.y, self.v = 0.0, v0
         self.domain_shift = 0.0   # how far the grid has been moved along y to follow [m]
         self.mass = self.body.mass
         n = sim.N + sim.G + self.body.wall_points_count
+        m = self.body.wall_points_count
         dev = sim.device
         self.x_moved = wp.zeros(n, dtype=wp.vec2d, device=dev)
         self.u_moved = wp.zeros(n, dtype=wp.vec2d, device=dev)
         self.points = wp.zeros(n, dtype=wp.vec3, device=dev)
         self.active_new = wp.zeros(sim.N, dtype=wp.int32, device=dev)
         self.distance_new = wp.zeros(sim.N, dtype=wp.float64, device=dev)
+        self.f_press = wp.zeros(m, dtype=wp.vec2d, device=dev)
+        self.f_vis = wp.zeros(m, dtype=wp.vec2d, device=dev)
+        self.timings = dict.fromkeys(self.PHASES, 0.0)
         self.last_added_mass = float("nan")
+
+    def world_contour(self, t: float | None = None) -> np.ndarray:
+        """The contour at time t (default now) in world coordinates [m], following included."""
+        t = self.sim.time if t is None else t
+        return self.shape(t) + self.body.origin + [0.0, self.y + self.domain_shift]
+
+    def paper_force(self, p: np.ndarray, u, wall_velocity: np.ndarray) -> tuple[float, float]:
+        """y components of the eqs. 10-12 pressure and viscous forces on the body [N/m], for
+        node pressures p (N,), node velocities u (device, N + G) and the wall elements'
+        velocity (Mw, 2) [m/s]."""
+        sim, b = self.sim, self.body
+        mw = len(b.wall_x)
+        p_ext = wp.array(np.concatenate([p, np.zeros(sim.G)]), dtype=wp.float64, device=sim.device)
+        wp.launch(KB.wall_pressure, mw, [b.stencil, b.psi, b.stencil_count, p_ext, b.p_wall],
+                  device=sim.device)
+        wp.launch(KB.paper_wall_force, mw,
+                  [b.stencil, b.stencil_count, sim.x, u, p_ext, b.wall_xd,
+                   wp.array(wall_velocity, dtype=wp.vec2d, device=sim.device), b.p_wall,
+                   b.wall_dsd, float(sim.re_base), sim.h, sim.rho, self.sound_speed,
+                   self.f_press, self.f_vis], device=sim.device)
+        return (float(self.f_press.numpy()[:mw, 1].sum()),
+                float(self.f_vis.numpy()[:mw, 1].sum()))
 
     def recentre(self) -> int:
         """Follow the body: once it has moved a whole row or more along y, move the node grid
@@ -244,17 +308,36 @@ class MovingBody:
         self.domain_shift += rows * h
         return rows
 
-    def step(self):
+    def _tick(self, phase: str, t: float) -> float:
+        if self.sim.profile:
+            wp.synchronize_device(self.sim.device)
+        now = time.perf_counter()
+        self.timings[phase] += now - t
+        return now
+
+    def step(self) -> BellStepRecord:
         sim, b, dev = self.sim, self.body, self.sim.device
         dt, t, N, G = sim.dt, sim.time, sim.N, sim.G
+        clock = time.perf_counter()
         now, later = self.shape(t), self.shape(t + dt)
         b.place(self.y, now)
-        w = edge_velocity(now, later, dt, b.wall_edge, b.wall_frac)
+        w = normal_part(edge_velocity(now, later, dt, b.wall_edge, b.wall_frac), b.wall_n)
+        clock = self._tick("placement", clock)
         x = sim.x
         ghost_vec = [sim.ghost_src, sim.ghost_scale, sim.ghost_shift, N]
         sim.predict()
-        v_new, p, self.last_added_mass, residual = b.implicit_pressure(sim.u_star, w, self.v, dt)
+        clock = self._tick("predictor", clock)
+        v_old = self.v
+        v_implicit, p, self.last_added_mass, residual = b.implicit_pressure(sim.u_star, w, v_old,
+                                                                             dt)
+        force_wall = self.mass * (v_implicit - v_old) / dt
+        if self.drive == "paper":
+            p = b.last_pressure_a + v_old * b.last_pressure_b   # the wall at the old velocity
+        clock = self._tick("pressure", clock)
         sim.project(p)
+        wall_now = w + [0.0, v_implicit if self.drive == "implicit" else v_old]
+        f_press, f_vis = self.paper_force(p, sim.u_proj, wall_now)
+        v_new = v_implicit if self.drive == "implicit" else v_old + dt * (f_press + f_vis) / self.mass
         # the particles move; the body moves; collisions; ghosts of the moved particles
         sim.advect(self.x_moved, self.u_moved)
         wp.launch(KB.hide_inactive, N, [sim.active, self.x_moved], device=dev)
@@ -267,9 +350,11 @@ class MovingBody:
         wp.launch(K.ghost_positions, G, [self.x_moved, sim.ghost_src, sim.ghost_mirror,
                                          sim.ghost_offset, N], device=dev)
         wp.launch(K.ghost_vectors, G, [self.u_moved] + ghost_vec, device=dev)
+        clock = self._tick("move", clock)
         # wall elements at the new place are samples of the wall velocity (no-slip)
-        wx, _, _, wk, wf = wall_elements(later + b.origin + [0.0, self.y], b.wall_spacing)
-        vel = edge_velocity(later, self.shape(t + 2 * dt), dt, wk, wf) + [0.0, v_new]
+        wx, wn, _, wk, wf = wall_elements(later + b.origin + [0.0, self.y], b.wall_spacing)
+        vel = normal_part(edge_velocity(later, self.shape(t + 2 * dt), dt, wk, wf), wn)
+        vel += [0.0, v_new]
         total = N + G + len(wx)
         if total > self.x_moved.shape[0]:
             raise BodyError("too many wall elements for the allocated samples")
@@ -287,14 +372,29 @@ class MovingBody:
         wp.launch(remap, N, [sim.moved_hash.id, self.x_moved, self.u_moved, x, sim.remap_radius,
                              world, sim.near, sim.u], device=dev)
         wp.launch(KB.set_inactive_velocity, N, [self.active_new, wall_v, sim.u], device=dev)
-        # check: no particle ended inside the body
+        clock = self._tick("remap", clock)
+        # diagnostics: the water's energy and speed, divergences; no particle inside the body
         moved = self.x_moved.numpy()[:N]
         inside = int(MplPath(later + b.origin + [0.0, self.y]).contains_points(moved).sum())
+        sim.diag.zero_()
+        g = sim.grid
+        wp.launch(K.step_diagnostics, N, [sim.u, sim.div_before, sim.div_after, self.active_new,
+                                          g.spacing[0] * g.spacing[1], sim.rho, sim.diag],
+                  device=dev)
+        ke, umax, div0, div1 = sim.diag.numpy()
         sim.time += dt
         sim.step_index += 1
         if self.follow:
             self.recentre()
-        return dict(time=sim.time, y=self.y + self.domain_shift, v=self.v,
-                    added_mass=self.last_added_mass,
-                    residual=residual, inside=inside,
-                    max_speed=float(np.abs(sim.velocity()).max()))
+        self._tick("diagnostics", clock)
+        record = BellStepRecord(
+            sim.step_index, sim.time, dt, residual, float(ke), float(umax), float(div0),
+            float(div1), body_y=self.y + self.domain_shift, body_v=self.v,
+            added_mass=self.last_added_mass, bending_energy=self.bending_energy(sim.time),
+            force_wall=force_wall, force_paper_pressure=f_press, force_paper_viscous=f_vis,
+            inside=inside)
+        sim.check(record)
+        if not np.isfinite(record.body_v):
+            raise SimulationError(f"step {record.step}, t = {record.time:.6g} s: the bell's "
+                                  f"velocity is {record.body_v}")
+        return record

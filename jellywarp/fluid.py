@@ -283,10 +283,11 @@ class FluidSimulation:
         self.time += dt
         record = StepRecord(self.step_index, self.time, dt, residual, float(ke), float(umax),
                             float(div0), float(div1))
-        self._check(record)
+        self.check(record)
         return record
 
-    def _check(self, r: StepRecord):
+    def check(self, r: StepRecord) -> None:
+        """Stop the run (SimulationError) on a NaN or a CFL number past time.max_cfl."""
         where = f"step {r.step}, t = {r.time:.6g} s"
         for name in ("kinetic_energy", "max_speed", "max_divergence", "solver_residual"):
             if not math.isfinite(getattr(r, name)):

@@ -17,12 +17,16 @@ from jellywarp.scene import Scene, scene_to_toml
 
 STEP_FIELDS = ("time", "dt", "solver_residual", "kinetic_energy", "max_speed",
                "max_divergence_before", "max_divergence")
+# a bell scene adds these (BellStepRecord); energy_loss is the water's kinetic energy [J/m]
+BELL_STEP_FIELDS = ("body_y", "body_v", "added_mass", "bending_energy", "energy_loss",
+                    "force_wall", "force_paper_pressure", "force_paper_viscous", "inside")
 
 
 class RunWriter:
     """Appends frames and per-step records to ``path``; use as a context manager."""
 
-    def __init__(self, path, scene: Scene, num_nodes: int, device: str, seed: int):
+    def __init__(self, path, scene: Scene, num_nodes: int, device: str, seed: int,
+                 contour_nodes: int = 0):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         f = h5py.File(self.path, "w")
@@ -41,31 +45,43 @@ class RunWriter:
         fluid.create_dataset("u", (0, n, 2), maxshape=(None, n, 2), dtype="f8", chunks=chunk(n, 2))
         fluid.create_dataset("p", (0, n), maxshape=(None, n), dtype="f8", chunks=chunk(n))
         fluid.create_dataset("active", (0, n), maxshape=(None, n), dtype="bool", chunks=chunk(n))
+        if contour_nodes:
+            m = contour_nodes
+            frames.create_group("bell").create_dataset(
+                "contour", (0, m, 2), maxshape=(None, m, 2), dtype="f8", chunks=chunk(m, 2))
+        self.fields = STEP_FIELDS + (BELL_STEP_FIELDS if contour_nodes else ())
         steps = f.create_group("steps")
-        for name in STEP_FIELDS:
+        for name in self.fields:
             steps.create_dataset(name, (0,), maxshape=(None,), dtype="f8", chunks=(4096,))
         f.flush()
         self._pending = []
 
     def add_step(self, record) -> None:
-        self._pending.append(tuple(getattr(record, k) for k in STEP_FIELDS))
+        self._pending.append(tuple(getattr(record, "kinetic_energy" if k == "energy_loss" else k)
+                                   for k in self.fields))
 
     def _flush_steps(self) -> None:
         if not self._pending:
             return
         rows = np.array(self._pending, dtype=np.float64)
-        for k, name in enumerate(STEP_FIELDS):
+        for k, name in enumerate(self.fields):
             ds = self.file["steps"][name]
             start = ds.shape[0]
             ds.resize((start + len(rows),))
             ds[start:] = rows[:, k]
         self._pending = []
 
-    def add_frame(self, t: float, x, u, p, active) -> None:
+    def add_frame(self, t: float, x, u, p, active, contour=None) -> None:
+        """One frame: node positions [m] (world), velocity, pressure, active flags, and the
+        bell's contour [m] (world) in a bell scene."""
         fr = self.file["frames"]
         k = fr["time"].shape[0]
-        for name, value in (("x", x), ("u", u), ("p", p), ("active", active)):
-            ds = fr["fluid"][name]
+        data = [(fr["fluid"], "x", x), (fr["fluid"], "u", u), (fr["fluid"], "p", p),
+                (fr["fluid"], "active", active)]
+        if contour is not None:
+            data.append((fr["bell"], "contour", contour))
+        for group, name, value in data:
+            ds = group[name]
             ds.resize((k + 1,) + ds.shape[1:])
             ds[k] = value
         fr["time"].resize((k + 1,))

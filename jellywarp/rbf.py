@@ -43,7 +43,8 @@ class VolumeSpline:
         return p + self.displacement(p)
 
     def bending_energy(self) -> float:
-        """h_x^T L h_x + h_y^T L h_y [m^2] (sec. 5)."""
+        """h_x^T L h_x + h_y^T L h_y (sec. 5), dimensionless: the thin-plate energy is
+        scale-invariant in 2D."""
         h = self.heights
         return float(h[:, 0] @ self.bending @ h[:, 0] + h[:, 1] @ self.bending @ h[:, 1])
 

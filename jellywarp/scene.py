@@ -114,6 +114,22 @@ class Bell:
         "centre at the origin) [m]")
     contracted_controls: tuple[tuple[float, float], ...] = _key(
         ((0.035, 0.012), (-0.035, 0.012)), "the same points d_i at full contraction [m]")
+    steps_per_cycle: int = _key(40, "time steps per contraction-expansion cycle (the paper's "
+                                "sub-steps); more are taken when the wall would move more than "
+                                "time.cfl spacings in one, or viscosity needs it", lo=2, hi=100000)
+    follow: bool = _key(True, "the node grid follows the bell by whole rows, so it can swim "
+                        "farther than the box")
+    drive: str = _key("implicit", "what moves the bell: implicit (the pressure solved implicitly "
+                      "in the bell's velocity, with the added mass) or paper (eqs. 10-12, "
+                      "explicit)", choices=("implicit", "paper"))
+    sound_speed: float = _key(1.0, "c of eq. 12's artificial viscosity [m/s]", lo=0.0)
+
+
+@dataclass(frozen=True)
+class Fitness:
+    w_v: float = _key(0.4, "weight of the distance swum D [1/m] in eq. 13")
+    w_b: float = _key(0.3, "weight of the bending energy E^b (dimensionless) in eq. 13")
+    w_e: float = _key(0.3, "weight of the energy lost to the water E^l [m/J] in eq. 13")
 
 
 @dataclass(frozen=True)
@@ -127,6 +143,7 @@ class Scene:
     time: Time = field(default_factory=Time)
     output: Output = field(default_factory=Output)
     validation: Validation = field(default_factory=Validation)
+    fitness: Fitness = field(default_factory=Fitness)
     bell: Bell | None = field(default=None, metadata=dict(
         doc="the jellyfish; a scene without [bell] is fluid only"))
 

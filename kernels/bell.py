@@ -185,3 +185,52 @@ def set_inactive_velocity(active: wp.array(dtype=wp.int32), velocity: wp.vec2d,
     i = wp.tid()
     if active[i] == 0:
         u[i] = velocity
+
+
+@wp.func
+def weight_gradient(d: wp.vec2d, re: wp.float64) -> wp.vec2d:
+    """Gradient of eq. 2 with respect to the point it is taken at, d = x_k - x_j [1/m]."""
+    r = wp.length(d)
+    s = wp.float64(2.0) * r / re
+    if r == ZERO or s >= wp.float64(2.0):
+        return wp.vec2d(ZERO, ZERO)
+    if s < ONE:
+        dw = wp.float64(-8.0) * r / (re * re)
+    else:
+        dw = wp.float64(4.0) / re * (s - wp.float64(2.0))
+    return d * (dw / r)
+
+
+@wp.kernel
+def paper_wall_force(index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                     x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d),
+                     p: wp.array(dtype=wp.float64), wall: wp.array(dtype=wp.vec2d),
+                     wall_velocity: wp.array(dtype=wp.vec2d), p_wall: wp.array(dtype=wp.float64),
+                     ds: wp.array(dtype=wp.float64), re: wp.float64, h: wp.float64,
+                     rho: wp.float64, c: wp.float64, f_press: wp.array(dtype=wp.vec2d),
+                     f_vis: wp.array(dtype=wp.vec2d)):
+    """Force of the water on wall particle k [N/m], eqs. 10-12, with the wall stencil's nodes j:
+
+        f_press = -m_k sum_j (p_k + p_j) / (2 rho n0) grad_k w_kj
+        f_vis   = -m_k sum_j Pi_kj / n0 grad_k w_kj,   Pi = -c mu + 2 mu^2 (mu < 0), else 0,
+        mu = r_e v_kj.r_kj / (r_kj^2 + 0.01 r_e^2),    v_kj = v_k - u_j,  r_kj = x_k - x_j,
+
+    SPH sums with particle volume h^2 and the kernel normalised on the lattice (w / (n0 h^2));
+    rho-bar = rho (one density). The paper leaves the wall particle's mass open: m_k =
+    rho n0 h^2 ds_k / (2 r_e) makes a uniform pressure on a flat wall push with p ds (the
+    half-plane integral of grad w is 2 r_e in the continuum), and n0 then cancels."""
+    k = wp.tid()
+    scale = h * h * ds[k] / (wp.float64(2.0) * re)
+    fp = wp.vec2d(ZERO, ZERO)
+    fv = wp.vec2d(ZERO, ZERO)
+    for n in range(count[k]):
+        j = index[k, n]
+        rkj = wall[k] - x[j]
+        g = weight_gradient(rkj, re)
+        fp -= g * (wp.float64(0.5) * (p_wall[k] + p[j]))
+        mu = re * wp.dot(wall_velocity[k] - u[j], rkj) / (wp.dot(rkj, rkj)
+                                                          + wp.float64(0.01) * re * re)
+        if mu < ZERO:
+            fv -= g * (rho * (-c * mu + wp.float64(2.0) * mu * mu))
+    f_press[k] = fp * scale
+    f_vis[k] = fv * scale

@@ -121,7 +121,7 @@ def test_kinematics_keep_area_follow_controls_and_push_no_net_flux():
     times = np.linspace(0, period, 21)
     areas = [polygon_area(kin.contour(t)) for t in times]
     np.testing.assert_allclose(areas, kin.area, rtol=0.01)
-    raw = resample_contour(kin.rest + kin._full)
+    raw = resample_contour(kin.ellipse + kin._full)
     np.testing.assert_allclose(raw[0], bell.contracted_controls[0], atol=1e-12)  # node 0: a tip
     perimeter = np.linalg.norm(np.roll(raw, -1, 0) - raw, axis=1).sum()
     offset = abs(kin.area - polygon_area(raw)) / perimeter   # what keeping the area costs

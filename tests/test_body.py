@@ -75,14 +75,14 @@ def test_struck_cylinder_coasts_and_no_particle_enters_it():
     c = circle(R, 64)
     moving = MovingBody(sim, lambda t: c, (0.1, 0.1), v0=0.01)
     records = [moving.step() for _ in range(20)]
-    v = np.array([r["v"] for r in records])
+    v = np.array([r.body_v for r in records])
     expected_v1 = moving.mass * 0.01 / (moving.mass + sim.rho * np.pi * R**2
                                          * confinement_factor(R, BOX))
     assert v[0] == pytest.approx(expected_v1, rel=0.05)
     assert np.abs(np.diff(v[1:])).max() < 0.04 * v[0]
     assert 0.8 * v[0] < v[-1] < v[0]
-    assert sum(r["inside"] for r in records) == 0
-    assert records[-1]["y"] == pytest.approx(v.sum() * sim.dt, rel=1e-12)
+    assert sum(r.inside for r in records) == 0
+    assert records[-1].body_y == pytest.approx(v.sum() * sim.dt, rel=1e-12)
 
 
 def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still():
@@ -94,7 +94,7 @@ def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still():
     moving = MovingBody(sim, lambda t: c, (0.1, 0.1))
     for _ in range(10):
         r = moving.step()
-    assert abs(r["y"]) < 1e-6 and np.abs(sim.velocity()).max() < 1e-6
+    assert abs(r.body_y) < 1e-6 and np.abs(sim.velocity()).max() < 1e-6
 
 
 def test_recentre_moves_the_grid_by_whole_rows_and_keeps_the_water_in_place():
