@@ -98,8 +98,10 @@ class ImmersedBody:
         if self.stencil_count.numpy()[:mw].min() == 0:
             raise BodyError("a wall element sees no water node: the body is too close to a "
                             "wall or thinner than the node spacing")
+        t0 = time.perf_counter()
         sim.matrix = sim.assemble_pressure_matrix()
         sim.solver.factor(sim.matrix)
+        self.factor_time = time.perf_counter() - t0
 
     # --------------------------------------------------------------------------- pressure
     def _scatter(self, flux: np.ndarray | None = None) -> np.ndarray:
@@ -237,7 +239,7 @@ class MovingBody:
     body, a viscous wall stress (no-slip comes from the remap's wall samples alone).
     """
 
-    PHASES = ("placement", "predictor", "pressure", "move", "remap", "diagnostics")
+    PHASES = ("placement", "factor", "predictor", "pressure", "move", "remap", "diagnostics")
 
     def __init__(self, sim, shape, origin, v0: float = 0.0, follow: bool = False,
                  drive: str = "implicit", sound_speed: float = 1.0, bending_energy=None,
@@ -323,6 +325,8 @@ class MovingBody:
         b.place(self.y, now)
         w = normal_part(edge_velocity(now, later, dt, b.wall_edge, b.wall_frac), b.wall_n)
         clock = self._tick("placement", clock)
+        self.timings["placement"] -= b.factor_time
+        self.timings["factor"] += b.factor_time
         x = sim.x
         ghost_vec = [sim.ghost_src, sim.ghost_scale, sim.ghost_shift, N]
         sim.predict()

@@ -1,4 +1,4 @@
-"""Command line: ``jellywarp run | plot | report convergence | benchmark`` (or ``python -m jellywarp``).
+"""Command line: ``jellywarp run | plot | report convergence|substeps | benchmark`` (or ``python -m jellywarp``).
 
 Exit status: 0 done; 1 the simulation stopped (NaN, CFL past its limit; the file written so far
 stays readable); 2 a bad scene or bad arguments (nothing written); 3 a missing dependency.
@@ -44,8 +44,16 @@ def _parser() -> argparse.ArgumentParser:
     conv.add_argument("--settings", default="all",
                       help="'all' or comma-separated remap/lambda pairs, e.g. mls2/lattice")
     conv.add_argument("--out", type=Path, default=Path("runs/convergence"))
+    subs = rsub.add_parser("substeps", help="the paper's Table 1: time steps per cycle against "
+                           "wall time and distance swum, for a [bell] scene")
+    _scene_args(subs)
+    subs.add_argument("--steps", default="6,10,14,18,20,40",
+                      help="time steps per cycle to try (default 6,10,14,18,20,40)")
+    subs.add_argument("--cycles", type=int, default=1, help="cycles per run (default 1)")
+    subs.add_argument("--out", type=Path, default=Path("runs/substeps"))
 
-    plot = sub.add_parser("plot", help="PNG of a frame of run.h5: speed, streamlines, pressure")
+    plot = sub.add_parser("plot", help="PNGs of run.h5: a frame's speed, streamlines and pressure; "
+                          "for a bell, its velocity over each cycle and the vorticity")
     plot.add_argument("run", type=Path, help="run.h5")
     plot.add_argument("--frame", type=int, default=-1, help="frame index (default: the last)")
     plot.add_argument("--out", type=Path, default=None, help="PNG path (default beside the run)")
@@ -66,8 +74,8 @@ def main(argv=None) -> int:
         if args.command == "run":
             return _run(args)
         if args.command == "report":
-            from jellywarp.reports import convergence_report
-            return convergence_report(args)
+            from jellywarp.reports import convergence_report, substeps_report
+            return (substeps_report if args.report == "substeps" else convergence_report)(args)
         if args.command == "plot":
             return _plot(args)
         if args.command == "benchmark":
@@ -131,9 +139,15 @@ def _run(args) -> int:
 def _plot(args) -> int:
     if not args.run.is_file():
         raise SceneError(f"{args.run}: no such file")
-    from jellywarp.plots import plot_frame
+    import h5py
+    from jellywarp.plots import plot_frame, plot_swim
     out = args.out or args.run.with_name(f"frame{args.frame}.png" if args.frame >= 0 else "last_frame.png")
     print(f"wrote {plot_frame(args.run, out, args.frame)}")
+    with h5py.File(args.run, "r") as f:
+        swim = "frames/bell" in f
+    if swim:
+        for path in plot_swim(args.run, out.parent, args.frame):
+            print(f"wrote {path}")
     return 0
 
 

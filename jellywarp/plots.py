@@ -1,4 +1,5 @@
-"""Pictures of a run: `jellywarp plot RUN.h5` draws a frame's speed, streamlines and pressure."""
+"""Pictures of a run: `jellywarp plot RUN.h5` draws a frame's speed, streamlines and pressure,
+and for a bell run its velocity over the cycles (the paper's Fig. 4) and the vorticity (Fig. 3)."""
 
 import tomllib
 from pathlib import Path
@@ -16,15 +17,13 @@ def plot_frame(run: Path, out: Path, frame: int = -1) -> Path:
     with h5py.File(run, "r") as f:
         scene = tomllib.loads(f.attrs["scene"])
         t = f["frames/time"][frame]
+        x = f["frames/fluid/x"][frame]
         u = f["frames/fluid/u"][frame]
         p = f["frames/fluid/p"][frame]
     nx, ny = scene["domain"]["resolution"]
-    (ox, oy), (sx, sy) = scene["domain"]["origin"], scene["domain"]["size"]
-    xs = ox + (np.arange(nx) + 0.5) * sx / nx
-    ys = oy + (np.arange(ny) + 0.5) * sy / ny
+    xs, ys, extent = _grid_extent(x, nx, ny, scene["domain"]["size"][0] / nx)
     ux, uy = u[:, 0].reshape(ny, nx), u[:, 1].reshape(ny, nx)
     speed = np.hypot(ux, uy)
-    extent = (ox, ox + sx, oy, oy + sy)
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), dpi=110)
     im = axes[0].imshow(speed, origin="lower", extent=extent, cmap="viridis")
@@ -47,3 +46,89 @@ def plot_frame(run: Path, out: Path, frame: int = -1) -> Path:
     fig.savefig(out)
     plt.close(fig)
     return out
+
+
+def _grid_extent(x: np.ndarray, nx: int, ny: int, h: float):
+    """Node coordinates along x and y and the image extent of a frame's nodes (world) [m]."""
+    xs, ys = x[:nx, 0], x[::nx, 1][:ny]
+    return xs, ys, (xs[0] - h / 2, xs[-1] + h / 2, ys[0] - h / 2, ys[-1] + h / 2)
+
+
+def vorticity(u: np.ndarray, nx: int, ny: int, h: float) -> np.ndarray:
+    """omega = dv/dx - du/dy [1/s] on the node grid (ny, nx), central differences."""
+    ux, uy = u[:, 0].reshape(ny, nx), u[:, 1].reshape(ny, nx)
+    return np.gradient(uy, h, axis=1) - np.gradient(ux, h, axis=0)
+
+
+def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
+    """The bell's PNGs: its velocity over each cycle and the distance swum (the paper's Fig. 4),
+    and the vorticity with the contour at one frame (Fig. 3). Returns the paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with h5py.File(run, "r") as f:
+        scene = tomllib.loads(f.attrs["scene"])
+        t, v, y = (f[f"steps/{k}"][:] for k in ("time", "body_v", "body_y"))
+        frame = frame % f["frames/time"].shape[0]
+        tf = f["frames/time"][frame]
+        x = f["frames/fluid/x"][frame]
+        u = f["frames/fluid/u"][frame]
+        active = f["frames/fluid/active"][frame]
+        contour = f["frames/bell/contour"][frame]
+    bell = scene["bell"]
+    period = bell["t_cont"] + bell["t_exp"]
+    nx, ny = scene["domain"]["resolution"]
+    h = scene["domain"]["size"][0] / nx
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+
+    fig, (ax, ay) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
+    cycle = np.floor(t / period - 1e-9).astype(int)
+    cmap = plt.get_cmap("viridis")
+    last = max(cycle.max(), 1)
+    for c in np.unique(cycle):
+        sel = cycle == c
+        ax.plot(t[sel] - c * period, 1e3 * v[sel], color=cmap(c / last), lw=1.2,
+                label=f"cycle {c + 1}" if c in (0, cycle.max()) else None)
+    ax.axvline(bell["t_cont"], color="grey", ls="--", lw=0.8)
+    ax.text(bell["t_cont"], ax.get_ylim()[1], " end of contraction", va="top", fontsize=8)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time in the cycle [s]")
+    ax.set_ylabel("bell velocity [mm/s]")
+    ax.set_title(f"{scene['name']}: bell velocity over each cycle")
+    ax.legend()
+    ay.plot(t, 1e3 * y, color="C0")
+    ends = np.arange(1, int(t[-1] / period + 1e-9) + 1) * period
+    if len(ends):
+        yend = np.interp(ends, t, y)
+        per = np.diff(yend, prepend=0.0)
+        ay.plot(ends, 1e3 * yend, "o", color="C0", ms=3)
+        ay2 = ay.twinx()
+        ay2.bar(ends - period / 2, 1e3 * per, width=0.8 * period, alpha=0.25, color="C1")
+        ay2.set_ylabel("distance per cycle [mm] (bars)", color="C1")
+    ay.set_xlabel("time [s]")
+    ay.set_ylabel("distance swum [mm]")
+    ay.set_title("distance swum")
+    fig.tight_layout()
+    paths.append(out_dir / "bell_velocity.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+
+    xs, ys, extent = _grid_extent(x, nx, ny, h)
+    w = np.ma.masked_where(~active.reshape(ny, nx), vorticity(u, nx, ny, h))
+    lim = float(np.percentile(np.abs(w.compressed()), 99)) or 1.0
+    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=110)
+    im = ax.imshow(w, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
+    ax.fill(contour[:, 0], contour[:, 1], color="0.85", ec="k", lw=0.8)
+    fig.colorbar(im, ax=ax, label="vorticity [1/s] (range: 99th percentile)", extend="both")
+    phase = (tf % period) / period
+    ax.set_title(f"{scene['name']}: vorticity, t = {tf:.3g} s ({phase:.2f} of a cycle)")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    paths.append(out_dir / "vorticity.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+    return paths

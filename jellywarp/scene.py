@@ -117,6 +117,9 @@ class Bell:
     steps_per_cycle: int = _key(40, "time steps per contraction-expansion cycle (the paper's "
                                 "sub-steps); more are taken when the wall would move more than "
                                 "time.cfl spacings in one, or viscosity needs it", lo=2, hi=100000)
+    auto_substeps: bool = _key(True, "cut each step into sub-steps when the wall would move "
+                               "more than time.cfl spacings in one (false: one step each, as "
+                               "the paper)")
     follow: bool = _key(True, "the node grid follows the bell by whole rows, so it can swim "
                         "farther than the box")
     drive: str = _key("implicit", "what moves the bell: implicit (the pressure solved implicitly "

@@ -21,7 +21,7 @@ def swim_time_step(scene: Scene, kinematics: BellKinematics) -> tuple[float, int
     into the fewest equal sub-steps in which the contour moves no more than time.cfl spacings
     along its normal
     (nor the water at time.velocity_scale, when set), and the explicit viscous term stays
-    within time.viscous_number."""
+    within time.viscous_number. With bell.auto_substeps = false the paper's step is kept."""
     bell, d = scene.bell, scene.domain
     h = d.size[0] / d.resolution[0]
     period = bell.t_cont + bell.t_exp
@@ -29,6 +29,8 @@ def swim_time_step(scene: Scene, kinematics: BellKinematics) -> tuple[float, int
     speed = max(kinematics.max_normal_speed(), scene.time.velocity_scale)
     wall_cfl = speed * dt_paper / h
     substeps = max(1, math.ceil(wall_cfl / scene.time.cfl - 1e-9))
+    if not bell.auto_substeps:
+        return dt_paper, 1, wall_cfl
     if scene.fluid.viscosity > 0:
         limit = scene.time.viscous_number * h * h / scene.fluid.viscosity
         substeps = max(substeps, math.ceil(dt_paper / limit - 1e-9))
