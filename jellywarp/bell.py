@@ -52,6 +52,26 @@ def polygon_area(p: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+def self_intersects(p: np.ndarray) -> bool:
+    """Whether two non-adjacent edges of the closed polygon p (M, 2) cross (a folded contour)."""
+    a, b = p, np.roll(p, -1, axis=0)
+    d = b - a
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    # edge i against edge j: each one's ends on opposite sides of the other's line
+    s1 = cross(d[:, None], a[None, :] - a[:, None])
+    s2 = cross(d[:, None], b[None, :] - a[:, None])
+    s3 = cross(d[None, :], a[:, None] - a[None, :])
+    s4 = cross(d[None, :], b[:, None] - a[None, :])
+    hit = (s1 * s2 < 0) & (s3 * s4 < 0)
+    m = len(p)
+    i, j = np.indices((m, m))
+    adjacent = (np.abs(i - j) <= 1) | (np.abs(i - j) == m - 1)
+    return bool((hit & ~adjacent).any())
+
+
 def resample_polyline(p: np.ndarray, n: int) -> np.ndarray:
     """n points evenly spaced by arc length along the closed polyline p (M, 2), from p[0]."""
     closed = np.vstack([p, p[:1]])

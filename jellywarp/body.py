@@ -210,7 +210,8 @@ class BellStepRecord(StepRecord):
     """A fluid step's record plus the body's: place and velocity [m, m/s] (y of the world,
     the grid's following included), added mass [kg/m], bending energy (sec. 5), the eqs. 10-12
     pressure and viscous forces and the wall pressure force that drives the implicit update
-    [N/m], and the number of particles that ended the step inside the body."""
+    [N/m], the number of particles reflected off it and the number that still ended the step
+    inside it (must be zero)."""
     body_y: float = 0.0
     body_v: float = 0.0
     added_mass: float = 0.0
@@ -219,6 +220,7 @@ class BellStepRecord(StepRecord):
     force_paper_pressure: float = 0.0
     force_paper_viscous: float = 0.0
     inside: int = 0
+    reflected: int = 0
 
 
 class MovingBody:
@@ -263,6 +265,7 @@ class MovingBody:
         self.distance_new = wp.zeros(sim.N, dtype=wp.float64, device=dev)
         self.f_press = wp.zeros(m, dtype=wp.vec2d, device=dev)
         self.f_vis = wp.zeros(m, dtype=wp.vec2d, device=dev)
+        self.reflected = wp.zeros(1, dtype=wp.int32, device=dev)
         self.timings = dict.fromkeys(self.PHASES, 0.0)
         self.last_added_mass = float("nan")
 
@@ -349,8 +352,9 @@ class MovingBody:
         self.v = v_new
         world = wp.array(later + b.origin + [0.0, self.y], dtype=wp.vec2d, device=dev)
         wall_v = wp.vec2d(0.0, v_new)
-        wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world, wall_v],
-                  device=dev)
+        self.reflected.zero_()
+        wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world, wall_v,
+                                               self.reflected], device=dev)
         wp.launch(K.ghost_positions, G, [self.x_moved, sim.ghost_src, sim.ghost_mirror,
                                          sim.ghost_offset, N], device=dev)
         wp.launch(K.ghost_vectors, G, [self.u_moved] + ghost_vec, device=dev)
@@ -396,7 +400,7 @@ class MovingBody:
             float(div1), body_y=self.y + self.domain_shift, body_v=self.v,
             added_mass=self.last_added_mass, bending_energy=self.bending_energy(sim.time),
             force_wall=force_wall, force_paper_pressure=f_press, force_paper_viscous=f_vis,
-            inside=inside)
+            inside=inside, reflected=int(self.reflected.numpy()[0]))
         sim.check(record)
         if not np.isfinite(record.body_v):
             raise SimulationError(f"step {record.step}, t = {record.time:.6g} s: the bell's "

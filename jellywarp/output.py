@@ -19,7 +19,8 @@ STEP_FIELDS = ("time", "dt", "solver_residual", "kinetic_energy", "max_speed",
                "max_divergence_before", "max_divergence")
 # a bell scene adds these (BellStepRecord); energy_loss is the water's kinetic energy [J/m]
 BELL_STEP_FIELDS = ("body_y", "body_v", "added_mass", "bending_energy", "energy_loss",
-                    "force_wall", "force_paper_pressure", "force_paper_viscous", "inside")
+                    "force_wall", "force_paper_pressure", "force_paper_viscous", "inside",
+                    "reflected")
 
 
 class RunWriter:

@@ -303,7 +303,7 @@ def check_scene(data: dict) -> Scene:
 
 def _check_bell(scene: Scene) -> None:
     """The bell can exist, its control points pair up, and it fits the box with room to move."""
-    from jellywarp.bell import BellError, BellShape, rest_contour
+    from jellywarp.bell import BellError, BellKinematics, BellShape, rest_contour, self_intersects
     b, d = scene.bell, scene.domain
     if len(b.rest_controls) != len(b.contracted_controls):
         raise SceneError(f"bell.rest_controls has {len(b.rest_controls)} points and "
@@ -321,6 +321,15 @@ def _check_bell(scene: Scene) -> None:
                          f" to {points[:, 0].max():.4g}, y {points[:, 1].min():.4g} to "
                          f"{points[:, 1].max():.4g} m) does not fit the box with {room:.3g} m to "
                          "spare on each side")
+    try:
+        kinematics = BellKinematics(b)
+    except ValueError as err:
+        raise SceneError(f"bell.rest_controls / bell.contracted_controls: {err}") from None
+    for s in np.linspace(0.0, 1.0, 21):
+        if self_intersects(kinematics.contour_at_phase(s)):
+            raise SceneError(f"bell.contracted_controls = {[list(c) for c in b.contracted_controls]}"
+                             f": the stroke folds the contour on itself (at {s:.2f} of the full "
+                             "contraction); move the contracted points less far")
 
 
 def ghost_layers(method: Method) -> int:

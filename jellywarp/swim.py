@@ -88,5 +88,6 @@ class Swimmer:
                     distance_per_cycle=np.diff(ends), bending_energy=eb, energy_loss=el,
                     fitness=fitness(distance, eb, el, self.scene.fitness),
                     particles_inside=int(sum(r.inside for r in self.records)),
+                    particles_reflected=int(sum(r.reflected for r in self.records)),
                     min_added_mass=float(min(r.added_mass for r in self.records)),
                     substeps=self.substeps, wall_cfl=self.wall_cfl)

@@ -139,15 +139,18 @@ def scatter_wall_flux(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=w
 
 @wp.kernel
 def reflect_off_contour(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d),
-                        contour: wp.array(dtype=wp.vec2d), wall_velocity: wp.vec2d):
+                        contour: wp.array(dtype=wp.vec2d), wall_velocity: wp.vec2d,
+                        reflected: wp.array(dtype=wp.int32)):
     """Elastic collision with the bell (sec. 4): a moved particle that ended inside the contour
     is mirrored across the nearest edge, and its velocity relative to the wall (moving at
     ``wall_velocity`` [m/s]) has its normal component reversed. A mirror image that is still
-    inside (a concave corner) is put just outside the nearest point instead."""
+    inside (a concave corner) is put just outside the nearest point instead. ``reflected[0]``
+    counts the particles reflected."""
     i = wp.tid()
     p = x[i]
     if winding_number(p, contour) == 0:
         return
+    wp.atomic_add(reflected, 0, 1)
     m = contour.shape[0]
     best = wp.float64(1.0e300)
     c = p

@@ -142,3 +142,42 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     ones = wp.array(np.ones(n), dtype=wp.float64, device=device)
     wp.launch(KB.wall_pressure, m, [index, psi, count, ones, p_wall], device=device)
     np.testing.assert_allclose(p_wall.numpy(), 1.0, rtol=1e-13)
+
+
+def test_reflection_mirrors_particles_out_of_the_bell_and_reverses_their_normal_speed(device, rng):
+    """Particles inside the contour are mirrored across the nearest edge (NumPy transcription
+    where the mirror lands outside) and leave it; their velocity relative to the moving wall
+    keeps its tangential part and has its normal part reversed to point out; particles outside
+    are untouched."""
+    contour = rest_contour(BellShape(0.1, 0.03, 0.008, 40))
+    x = rng.uniform([-0.06, -0.01], [0.06, 0.04], size=(4000, 2))
+    u = rng.normal(scale=0.05, size=x.shape)
+    wall_v = np.array([0.0, 0.02])
+    inside = MplPath(contour).contains_points(x)
+    assert inside.sum() > 50
+    xd, ud = wp.array(x, dtype=wp.vec2d, device=device), wp.array(u, dtype=wp.vec2d, device=device)
+    count = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.launch(KB.reflect_off_contour, len(x), [xd, ud, wp.array(contour, dtype=wp.vec2d,
+                                                                 device=device),
+                                               wp.vec2d(*wall_v), count], device=device)
+    xo, uo = xd.numpy(), ud.numpy()
+    assert count.numpy()[0] == inside.sum()
+    np.testing.assert_array_equal(xo[~inside], x[~inside])
+    np.testing.assert_array_equal(uo[~inside], u[~inside])
+    assert not MplPath(contour).contains_points(xo).any()
+    a, b = contour, np.roll(contour, -1, axis=0)
+    mirrored = 0
+    for i in np.nonzero(inside)[0]:
+        ab = b - a
+        t = np.clip(((x[i] - a) * ab).sum(1) / (ab * ab).sum(1), 0, 1)
+        k = np.argmin(np.linalg.norm(x[i] - (a + t[:, None] * ab), axis=1))
+        n = np.array([ab[k, 1], -ab[k, 0]]) / np.linalg.norm(ab[k])
+        c = a[k] + t[k] * ab[k]
+        q = x[i] + 2 * np.dot(c - x[i], n) * n
+        if not MplPath(contour).contains_point(q):
+            np.testing.assert_allclose(xo[i], q, atol=1e-12)
+            mirrored += 1
+        rel, rel_out = u[i] - wall_v, uo[i] - wall_v
+        vn = np.dot(rel, n)
+        np.testing.assert_allclose(rel_out, rel - 2 * min(vn, 0.0) * n, atol=1e-12)
+    assert mirrored > 0.8 * inside.sum()
