@@ -156,6 +156,8 @@ def benchmark(args) -> int:
     except ValueError:
         raise SceneError(f"--sizes {args.sizes}: expected integers like 50,100,200") from None
     dev = wp.get_device(args.device)
+    if load_scene(args.scene).bell is not None:
+        return swim_benchmark(args, sizes, dev)
     print(f"benchmark: {Path(args.scene).name}, device {dev} ({dev.name}), {args.steps} steps "
           f"after 3 warm-up steps; ms per step, setup in ms")
     header = (f"{'grid':>9} {'nodes':>7} {'neighbours':>10} {'assembly':>9} {'solve':>8} "
@@ -248,4 +250,42 @@ def substeps_report(args) -> int:
     plt.close(fig)
     print(f"wrote {out / f'substeps_{base.name}.csv'} and {out / f'substeps_{base.name}.png'}; "
           "a stopped row is the CFL check refusing a step whose wall or water moves too far")
+    return 0
+
+
+def swim_benchmark(args, sizes, dev) -> int:
+    """The benchmark of a [bell] scene: wall time per swimming cycle and ms per step by phase."""
+    import warp as wp
+    from jellywarp.body import MovingBody
+    from jellywarp.fluid import FluidSimulation
+    from jellywarp.swim import Swimmer
+
+    phases = MovingBody.PHASES
+    print(f"benchmark: {Path(args.scene).name}, device {dev} ({dev.name}), one whole cycle after "
+          "3 warm-up steps; ms per step by phase, s per cycle")
+    print(f"{'grid':>9} {'nodes':>7} {'steps':>6} " + " ".join(f"{p:>10}" for p in phases)
+          + f" {'total':>8} | {'s/cycle':>8}")
+    for n in sizes:
+        scene = load_scene(args.scene, [f"domain.resolution=[{n},{n}]", "time.end=1e6"])
+        sim = FluidSimulation(scene, args.device, profile=True)
+        swimmer = Swimmer(scene, sim)
+        for _ in range(3):
+            swimmer.step()
+        timings = swimmer.body.timings
+        for k in timings:
+            timings[k] = 0.0
+        steps = round(swimmer.period / sim.dt)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            swimmer.step()
+        wp.synchronize_device(dev)
+        wall = time.perf_counter() - t0
+        print(f"{n:>4}x{n:<4} {sim.N:>7} {steps:>6} "
+              + " ".join(f"{1e3 * timings[p] / steps:>10.2f}" for p in phases)
+              + f" {1e3 * wall / steps:>8.2f} | {wall:>8.2f}", flush=True)
+    print("placement: classify nodes, neighbours, prune pairs through the bell, wall stencils; "
+          "factor: assemble eq. 9 and factor it (the bell moves, so every step); predictor: "
+          "viscous term; pressure: wall flux, two back-substitutions, implicit body velocity; "
+          "move: projection, eqs. 10-12 force, advection, reflection; remap: hash grid and "
+          "MLS/Shepard onto the nodes; diagnostics: energy, inside count, following the bell.")
     return 0

@@ -33,10 +33,19 @@ class UmfpackSolver:
         self.matrix = matrix.tocsc()
         self._lu = self._umfpack.splu(self.matrix)
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
+    def solve(self, rhs: np.ndarray, tolerance: float = 1e-11, refinements: int = 2) -> np.ndarray:
+        """x with A x = rhs; while ||A x - b|| / ||b|| > tolerance, up to ``refinements``
+        steps of iterative refinement with the same factors (x += A^-1 (b - A x))."""
         if self._lu is None:
             raise RuntimeError("factor() must be called before solve()")
-        return self._lu.solve(rhs)
+        x = self._lu.solve(rhs)
+        norm_b = np.linalg.norm(rhs)
+        for _ in range(refinements):
+            r = rhs - self.matrix @ x
+            if norm_b == 0 or np.linalg.norm(r) <= tolerance * norm_b:
+                break
+            x = x + self._lu.solve(r)
+        return x
 
 
 BACKENDS = {"umfpack": UmfpackSolver}

@@ -118,9 +118,14 @@ def test_impossible_bells_are_refused_with_the_key(bell, words):
         assert w in str(err.value)
 
 
-def test_a_bell_scene_is_refused_until_the_coupling_exists(tmp_path, capsys):
-    path = tmp_path / "jelly.toml"
-    path.write_text("[domain]\nsize = [0.2, 0.2]\nresolution = [50, 50]\n[bell]\n")
-    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
-    assert "coupling" in capsys.readouterr().err
-    assert not (tmp_path / "out").exists()
+def test_the_cli_runs_a_bell_scene_and_refuses_one_that_does_not_fit(tmp_path, capsys):
+    small = str(SCENES / "aurelia_small.toml")
+    assert main(["run", small, "--out", str(tmp_path / "ok"), "--quiet",
+                 "--set", "time.end=0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "bell: swam" in out and "fitness (eq. 13)" in out
+    assert (tmp_path / "ok" / "run.h5").is_file()
+    assert main(["run", small, "--out", str(tmp_path / "bad"), "--quiet",
+                 "--set", "bell.position=[0.1, 0.005]"]) == 2
+    assert "does not fit the box" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
