@@ -79,7 +79,7 @@ def test_the_paper_force_matches_a_numpy_transcription_and_archimedes():
     p = rng.normal(size=sim.N)
     u = rng.normal(scale=0.01, size=(sim.N + sim.G, 2))
     wall_v = rng.normal(scale=0.01, size=(len(b.wall_x), 2))
-    fp, fv = moving.paper_force(p, wp.array(u, dtype=wp.vec2d), wall_v)
+    fp, fv = moving.paper_force(p, wp.array(u, dtype=wp.vec2d, device=sim.device), wall_v)
     # NumPy transcription
     re, h, rho, c = sim.re_base, sim.h, sim.rho, moving.sound_speed
     x = sim.nodes()
