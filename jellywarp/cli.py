@@ -1,4 +1,4 @@
-"""Command line: ``jellywarp run | plot | report convergence|substeps | benchmark`` (or ``python -m jellywarp``).
+"""Command line: ``jellywarp run | plot | report convergence|substeps | render | export | benchmark`` (or ``python -m jellywarp``).
 
 Exit status: 0 done; 1 the simulation stopped (NaN, CFL past its limit; the file written so far
 stays readable); 2 a bad scene or bad arguments (nothing written); 3 a missing dependency.
@@ -58,6 +58,22 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--frame", type=int, default=-1, help="frame index (default: the last)")
     plot.add_argument("--out", type=Path, default=None, help="PNG path (default beside the run)")
 
+    render = sub.add_parser("render", help="ray-trace a bell run's frames to PNGs and a video")
+    render.add_argument("run", type=Path, help="run.h5 of a scene with [bell]")
+    render.add_argument("--out", type=Path, default=None, help="folder (default beside the run)")
+    render.add_argument("--width", type=int, default=None, help="pixels (default [render] width)")
+    render.add_argument("--height", type=int, default=None)
+    render.add_argument("--spp", type=int, default=None, help="samples per pixel")
+    render.add_argument("--frames", default=None, metavar="A:B", help="frame indices, a slice")
+    render.add_argument("--device", type=_device, default="cpu")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    export = sub.add_parser("export", help="ParaView files of a run: the revolved bell and the "
+                            "water particles per frame, and a .pvd series")
+    export.add_argument("run", type=Path, help="run.h5")
+    export.add_argument("--vtk", type=Path, required=True, metavar="DIR", help="output folder")
+    export.add_argument("--frames", default=None, metavar="A:B", help="frame indices, a slice")
+
     bench = sub.add_parser("benchmark", help="time per step split into neighbours, assembly, "
                            "solve and the rest")
     bench.add_argument("--scene", default="scenes/cavity.toml",
@@ -65,6 +81,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--device", type=_device, default="cpu")
     bench.add_argument("--sizes", default="50,100,200")
     bench.add_argument("--steps", type=int, default=50)
+    bench.add_argument("--render", type=Path, default=None, metavar="RUN.h5",
+                       help="time the renderer on a frame of this bell run instead")
+    bench.add_argument("--resolution", default="1280x720", help="render benchmark image size")
+    bench.add_argument("--spp", default="1,16", help="render benchmark samples per pixel")
     return ap
 
 
@@ -79,8 +99,15 @@ def main(argv=None) -> int:
         if args.command == "plot":
             return _plot(args)
         if args.command == "benchmark":
+            if args.render is not None:
+                from jellywarp.reports import render_benchmark
+                return render_benchmark(args)
             from jellywarp.reports import benchmark
             return benchmark(args)
+        if args.command == "render":
+            return _render(args)
+        if args.command == "export":
+            return _export(args)
     except SceneError as err:
         print(f"jellywarp: error: {err}", file=sys.stderr)
         return 2
@@ -148,6 +175,28 @@ def _plot(args) -> int:
     if swim:
         for path in plot_swim(args.run, out.parent, args.frame):
             print(f"wrote {path}")
+    return 0
+
+
+def _render(args) -> int:
+    if not args.run.is_file():
+        raise SceneError(f"{args.run}: no such file")
+    check_device(args.device)
+    from jellywarp.render import render_run
+    out = args.out or args.run.parent / "render"
+    done = render_run(args.run, out, args.width, args.height, args.spp, args.frames,
+                      device=args.device, progress=not args.quiet)
+    print(f"wrote {len(done['frames'])} frames ({done['width']}x{done['height']}, "
+          f"{done['seconds_per_frame']:.2f} s per frame) to {out} and {done['video']}")
+    return 0
+
+
+def _export(args) -> int:
+    if not args.run.is_file():
+        raise SceneError(f"{args.run}: no such file")
+    from jellywarp.export import export_vtk
+    series = export_vtk(args.run, args.vtk, args.frames)
+    print(f"wrote {series} (open it in ParaView)")
     return 0
 
 

@@ -136,6 +136,43 @@ class Fitness:
 
 
 @dataclass(frozen=True)
+class Render:
+    width: int = _key(640, "image width [pixels]", lo=8, hi=16384)
+    height: int = _key(360, "image height [pixels]", lo=8, hi=16384)
+    spp: int = _key(4, "samples per pixel (jittered, for anti-aliasing)", lo=1, hi=4096)
+    max_depth: int = _key(6, "most interfaces a camera ray passes through", lo=1, hi=64)
+    segments: int = _key(64, "angles of the revolved mesh", lo=3, hi=4096)
+    fov: float = _key(40.0, "vertical field of view [degrees]", lo=1.0, hi=170.0)
+    camera_distance: float = _key(0.18, "camera distance from the bell's centre [m]", lo=0.0,
+                                  lo_open=True)
+    camera_elevation: float = _key(15.0, "camera height angle above the bell [degrees]",
+                                   lo=-89.0, hi=89.0)
+    camera_azimuth: float = _key(0.0, "camera angle about the bell's axis [degrees]")
+    follow: bool = _key(True, "the camera follows the bell's centre (false: its first place)")
+    ior_water: float = _key(1.33, "index of refraction of the water", lo=1.0, hi=4.0)
+    ior_bell: float = _key(1.45, "index of refraction of the bell", lo=1.0, hi=4.0)
+    absorption: tuple[float, float, float] = _key((40.0, 15.0, 8.0), "Beer-Lambert absorption "
+                                                  "of the bell, red, green, blue [1/m]", lo=0.0)
+    top_color: tuple[float, float, float] = _key((0.30, 0.55, 0.75), "background above (linear "
+                                                 "RGB)", lo=0.0)
+    bottom_color: tuple[float, float, float] = _key((0.01, 0.04, 0.10), "background below "
+                                                    "(linear RGB)", lo=0.0)
+    sun_direction: tuple[float, float, float] = _key((0.3, 1.0, 0.2), "direction toward the sun")
+    sun_color: tuple[float, float, float] = _key((1.5, 1.4, 1.2), "sun radiance (linear RGB; 0 "
+                                                 "for none)", lo=0.0)
+    perturbation: float = _key(0.0, "relative size of the seeded random bumps of the bell "
+                               "(the paper's; 0 = off)", lo=0.0, hi=0.5)
+    seed: int = _key(0, "seed of the perturbations and tentacles", lo=0)
+    veins: int = _key(0, "radial canals drawn in the bell (0 = none)", lo=0, hi=64)
+    vein_strength: float = _key(3.0, "extra absorption on a canal, relative", lo=0.0)
+    tentacles: int = _key(0, "tentacles hanging from the margin, following the flow (0 = none)",
+                          lo=0, hi=256)
+    tentacle_length: float = _key(0.06, "tentacle length [m]", lo=0.0, lo_open=True)
+    tentacle_radius: float = _key(0.0008, "tentacle radius [m]", lo=0.0, lo_open=True)
+    fps: float = _key(20.0, "frames per second of the video", lo=0.1, hi=240.0)
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str = _key("scene", "a name for the run")
     domain: Domain = field(default_factory=Domain)
@@ -149,6 +186,8 @@ class Scene:
     fitness: Fitness = field(default_factory=Fitness)
     bell: Bell | None = field(default=None, metadata=dict(
         doc="the jellyfish; a scene without [bell] is fluid only"))
+    render: Render | None = field(default=None, metadata=dict(
+        doc="how `jellywarp render` draws the run; absent: these defaults"))
 
 
 def _check_value(name: str, value, typ, meta):
