@@ -2,8 +2,8 @@
 # jellywarp set-up: Debian packages, a virtual environment in .venv, scikit-umfpack built against
 # the system SuiteSparse, and jellywarp itself (editable). Idempotent: a second run only checks.
 #
-#   ./setup.sh            everything a user needs (pyvista included)
-#   ./setup.sh --tests    what the test suite needs (no pyvista)
+#   ./setup.sh            everything a user needs (pyvista, and ffmpeg for MP4 animations)
+#   ./setup.sh --tests    what the test suite needs (pyvista included; no ffmpeg: GIFs instead)
 #
 # Works as root on a fresh Debian 12 with Python 3.11; as another user it uses sudo for apt.
 set -euo pipefail
@@ -17,6 +17,7 @@ say() { printf '[setup] %s\n' "$*" >&2; }
 # 1. Debian packages: the UMFPACK headers and library, SWIG for the wrapper, an optimized BLAS
 #    (UMFPACK factors about twice as fast with OpenBLAS as with the reference BLAS), and venv.
 pkgs=(swig libsuitesparse-dev libopenblas0 pkg-config gcc python3-dev python3-venv)
+if [ "$extras" = "full" ]; then pkgs+=(ffmpeg); fi   # `jellywarp render`: MP4 with it, GIF without
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

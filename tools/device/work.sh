@@ -13,3 +13,6 @@ timeout 120 python3 -m jellywarp benchmark --scene scenes/aurelia.toml --device 
 echo "== aurelia_small on cuda:0 against cpu"
 timeout 60 python3 -m jellywarp run scenes/aurelia_small.toml --device cuda:0 --out runs/as_cuda --quiet 2>&1 | tee $OUT/as_cuda.log
 timeout 60 python3 -m jellywarp run scenes/aurelia_small.toml --device cpu --out runs/as_cpu --quiet 2>&1 | tee $OUT/as_cpu.log
+echo "== render benchmark cuda:0 (1280x720, 1 and 16 spp) on a frame of the cuda run"
+timeout 60 python3 -m jellywarp benchmark --render runs/as_cuda/run.h5 --device cuda:0 --resolution 1280x720 --spp 1,16 2>&1 | tee $OUT/render_cuda.log
+timeout 60 python3 -m pytest -q -p no:cacheprovider tests/test_render.py -k "sphere or snell or camera" 2>&1 | tail -3 | tee $OUT/pytest_render.log
