@@ -66,6 +66,9 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--spp", type=int, default=None, help="samples per pixel")
     render.add_argument("--frames", default=None, metavar="A:B", help="frame indices, a slice")
     render.add_argument("--device", type=_device, default="cpu")
+    render.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="render.KEY=VALUE", help="override a [render] key, e.g. --set "
+                        "render.veins=8")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
 
     export = sub.add_parser("export", help="ParaView files of a run: the revolved bell and the "
@@ -185,7 +188,7 @@ def _render(args) -> int:
     from jellywarp.render import render_run
     out = args.out or args.run.parent / "render"
     done = render_run(args.run, out, args.width, args.height, args.spp, args.frames,
-                      device=args.device, progress=not args.quiet)
+                      device=args.device, progress=not args.quiet, overrides=args.overrides)
     print(f"wrote {len(done['frames'])} frames ({done['width']}x{done['height']}, "
           f"{done['seconds_per_frame']:.2f} s per frame) to {out} and {done['video']}")
     return 0

@@ -158,10 +158,14 @@ def merge(*meshes) -> tuple[np.ndarray, np.ndarray]:
 class Tentacles:
     """Tentacles hanging from the margin that follow the recorded flow: each is a chain of
     points in its own meridional plane, advected by the frame's 2D velocity (sampled at its
-    (r, y), the flow being axisymmetric), then pulled back to fixed segment lengths from the
-    root at the margin (follow-the-leader), so it trails the bell's wake."""
+    (r, y), the flow being axisymmetric) plus a slow sinking (``sink`` [m/s], they are a little
+    denser than water), kept below the margin (they do not enter the bell), then pulled back
+    to fixed segment lengths from the root at the margin (follow-the-leader), so they trail
+    the bell's wake."""
 
-    def __init__(self, count: int, length: float, points: int = 12, seed: int = 0):
+    def __init__(self, count: int, length: float, points: int = 12, seed: int = 0,
+                 sink: float = 0.01):
+        self.sink = sink
         rng = np.random.default_rng(seed)
         self.angles = 2 * np.pi * (np.arange(count) + 0.5 * rng.uniform(size=count)) / max(count, 1)
         self.segment = length / (points - 1)
@@ -176,7 +180,9 @@ class Tentacles:
             self.chains = np.repeat(hang[None], len(self.angles), axis=0)
             return
         flat = self.chains.reshape(-1, 2)
-        self.chains = (flat + dt * velocity(flat)).reshape(self.chains.shape)
+        moved = flat + dt * (velocity(flat) - [0.0, self.sink])
+        self.chains = moved.reshape(self.chains.shape)
+        self.chains[..., 1] = np.minimum(self.chains[..., 1], margin[1])
         self.chains[:, 0] = margin
         for i in range(1, self.points):
             d = self.chains[:, i] - self.chains[:, i - 1]

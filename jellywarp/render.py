@@ -17,7 +17,7 @@ import warp as wp
 
 from jellywarp.kernels import render as KR
 from jellywarp.mesh import Tentacles, bell_mesh, merge, vertex_normals
-from jellywarp.scene import Render, SceneError, check_scene
+from jellywarp.scene import Render, SceneError, check_scene, parse_override
 
 
 @dataclass
@@ -93,15 +93,22 @@ def save_png(image8: np.ndarray, path: Path) -> None:
     Image.fromarray(image8).save(path)
 
 
-def run_settings(run: Path) -> tuple[dict, Render]:
-    """The run's scene (as a dict) and its [render] settings (defaults where absent)."""
+def run_settings(run: Path, overrides=()) -> tuple[dict, Render]:
+    """The run's scene (as a dict) and its [render] settings (defaults where absent), with
+    ``render.key=value`` overrides."""
     with h5py.File(run, "r") as f:
         if "frames/bell/contour" not in f:
             raise SceneError(f"{run}: no bell in this run (/frames/bell/contour is missing); "
                              "render needs a run of a scene with [bell]")
         text = f.attrs["scene"]
-    scene = check_scene(tomllib.loads(text))
-    return tomllib.loads(text), scene.render or Render()
+    data = tomllib.loads(text)
+    for item in overrides:
+        keys, value = parse_override(item)
+        if len(keys) != 2 or keys[0] != "render":
+            raise SceneError(f"--set {item}: render takes render.key=value only")
+        data.setdefault("render", {})[keys[1]] = value
+    scene = check_scene(data)
+    return data, scene.render or Render()
 
 
 def frame_range(text: str | None, count: int) -> range:
@@ -155,13 +162,13 @@ def write_video(frames: list[Path], out: Path, fps: float) -> Path:
 
 
 def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=None,
-               device: str = "cpu", progress: bool = True) -> dict:
+               device: str = "cpu", progress: bool = True, overrides=()) -> dict:
     """Render the frames of a bell run to ``out/frame_NNNNN.png`` and a video. Returns what was
     written and the time per frame."""
     import time
     from jellywarp.progress import Progress
 
-    scene, settings = run_settings(run)
+    scene, settings = run_settings(run, overrides)
     width, height = width or settings.width, height or settings.height
     out.mkdir(parents=True, exist_ok=True)
     axis = scene["bell"]["position"][0]
@@ -181,7 +188,7 @@ def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=N
         for k in range(last):
             contour = contours[k]
             if tentacles is not None:   # the tentacles trail every frame, drawn or not
-                margin = np.array([contour[:, 0].max() - axis, contour[np.argmax(contour[:, 0]), 1]])
+                margin = np.array([contour[0, 0] - axis, contour[0, 1]])   # node 0: the tip
                 dt = times[k] - times[k - 1] if k else 0.0
                 tentacles.update(margin, FlowSampler(f["frames/fluid/x"][k], f["frames/fluid/u"][k],
                                                      nx, ny, axis), dt)
