@@ -25,7 +25,7 @@ from jellywarp.kernels import bell as KB
 from jellywarp.kernels import fluid as K
 
 
-class BodyError(RuntimeError):
+class BodyError(SimulationError):
     """The coupling cannot go on (e.g. a non-positive added mass); the message says why."""
 
 
@@ -284,7 +284,7 @@ class MovingBody:
         wp.launch(KB.wall_pressure, mw, [b.stencil, b.psi, b.stencil_count, p_ext, b.p_wall],
                   device=sim.device)
         wp.launch(KB.paper_wall_force, mw,
-                  [b.stencil, b.stencil_count, sim.x, u, p_ext, b.wall_xd,
+                  [b.stencil, b.stencil_count, sim.x, u, p_ext, b.wall_xd, b.wall_nd,
                    wp.array(wall_velocity, dtype=wp.vec2d, device=sim.device), b.p_wall,
                    b.wall_dsd, float(sim.re_base), sim.h, sim.rho, self.sound_speed,
                    self.f_press, self.f_vis], device=sim.device)
@@ -302,13 +302,23 @@ class MovingBody:
         if rows == 0:
             return 0
         nx, ny = sim.grid.nx, sim.grid.ny
-        u = sim.velocity().reshape(ny, nx, 2)
-        moved = np.zeros_like(u)
-        if rows > 0:
-            moved[: ny - rows] = u[rows:]
-        else:
-            moved[-rows:] = u[: ny + rows]
-        sim.u.assign(np.concatenate([moved.reshape(-1, 2), np.zeros((sim.G, 2))]))
+
+        def shifted(values):   # node values (N, ...) moved by the rows, zero where they enter
+            v = values.reshape((ny, nx) + values.shape[1:])
+            out = np.zeros_like(v)
+            if rows > 0:
+                out[: ny - rows] = v[rows:]
+            else:
+                out[-rows:] = v[: ny + rows]
+            return out.reshape(values.shape)
+
+        u = shifted(sim.velocity())
+        sim.u.assign(np.concatenate([u, np.zeros((sim.G, 2))]))
+        sim.p.assign(np.concatenate([shifted(sim.pressure()), np.zeros(sim.G)]))
+        active = sim.active.numpy()
+        active[: sim.N] = shifted(active[: sim.N])
+        active[: sim.N][shifted(np.ones(sim.N, dtype=np.int32)) == 0] = 1   # rows ahead: water
+        sim.active.assign(active)
         self.y -= rows * h
         self.domain_shift += rows * h
         return rows
@@ -350,10 +360,19 @@ class MovingBody:
         wp.launch(KB.hide_inactive, N, [sim.active, self.x_moved], device=dev)
         self.y += dt * v_new
         self.v = v_new
-        world = wp.array(later + b.origin + [0.0, self.y], dtype=wp.vec2d, device=dev)
+        world_np = later + b.origin + [0.0, self.y]
+        world = wp.array(world_np, dtype=wp.vec2d, device=dev)
         wall_v = wp.vec2d(0.0, v_new)
+        # each edge's velocity: its midpoint's normal deformation velocity and the bell's
+        mid = np.full(len(later), 0.5)
+        edge_n = np.stack([np.roll(world_np, -1, 0)[:, 1] - world_np[:, 1],
+                           world_np[:, 0] - np.roll(world_np, -1, 0)[:, 0]], axis=1)
+        edge_n /= np.linalg.norm(edge_n, axis=1, keepdims=True)
+        edge_v = normal_part(edge_velocity(later, self.shape(t + 2 * dt), dt,
+                                           np.arange(len(later)), mid), edge_n) + [0.0, v_new]
         self.reflected.zero_()
-        wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world, wall_v,
+        wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world,
+                                               wp.array(edge_v, dtype=wp.vec2d, device=dev),
                                                self.reflected], device=dev)
         wp.launch(K.ghost_positions, G, [self.x_moved, sim.ghost_src, sim.ghost_mirror,
                                          sim.ghost_offset, N], device=dev)
@@ -380,6 +399,7 @@ class MovingBody:
         wp.launch(remap, N, [sim.moved_hash.id, self.x_moved, self.u_moved, x, sim.remap_radius,
                              world, sim.near, sim.u], device=dev)
         wp.launch(KB.set_inactive_velocity, N, [self.active_new, wall_v, sim.u], device=dev)
+        wp.copy(sim.active, self.active_new, count=N)   # frames show where the bell is now
         clock = self._tick("remap", clock)
         # diagnostics: the water's energy and speed, divergences; no particle inside the body
         moved = self.x_moved.numpy()[:N]

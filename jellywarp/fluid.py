@@ -144,7 +144,8 @@ class FluidSimulation:
         self.setup_timings["factor"] = time.perf_counter() - t2
         self.time = 0.0
         self.step_index = 0
-        self.dt = time_step(scene)
+        # a bell scene's step comes from its stroke (swim.swim_time_step, set by the Swimmer)
+        self.dt = time_step(scene) if scene.bell is None else float("nan")
 
     # ---------------------------------------------------------------------------- set-up
     def _launch(self, kernel, dim, inputs):

@@ -82,7 +82,32 @@ def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
     h = scene["domain"]["size"][0] / nx
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
+    if len(t):   # a run stopped in its first step has no step to draw
+        paths.append(_plot_bell_velocity(scene, t, v, y, out_dir / "bell_velocity.png"))
+    xs, ys, extent = _grid_extent(x, nx, ny, h)
+    w = np.ma.masked_where(~active.reshape(ny, nx), vorticity(u, nx, ny, h))
+    lim = float(np.percentile(np.abs(w.compressed()), 99)) or 1.0
+    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=110)
+    im = ax.imshow(w, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
+    ax.fill(contour[:, 0], contour[:, 1], color="0.85", ec="k", lw=0.8)
+    fig.colorbar(im, ax=ax, label="vorticity [1/s] (range: 99th percentile)", extend="both")
+    phase = (tf % period) / period
+    ax.set_title(f"{scene['name']}: vorticity, t = {tf:.3g} s ({phase:.2f} of a cycle)")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    paths.append(out_dir / "vorticity.png")
+    fig.savefig(paths[-1])
+    plt.close(fig)
+    return paths
 
+
+def _plot_bell_velocity(scene: dict, t, v, y, path: Path) -> Path:
+    """The paper's Fig. 4: the bell's velocity over each cycle, and the distance swum."""
+    import matplotlib.pyplot as plt
+    bell = scene["bell"]
+    period = bell["t_cont"] + bell["t_exp"]
     fig, (ax, ay) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     cycle = np.floor(t / period - 1e-9).astype(int)
     cmap = plt.get_cmap("viridis")
@@ -111,24 +136,6 @@ def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
     ay.set_ylabel("distance swum [mm]")
     ay.set_title("distance swum")
     fig.tight_layout()
-    paths.append(out_dir / "bell_velocity.png")
-    fig.savefig(paths[-1])
+    fig.savefig(path)
     plt.close(fig)
-
-    xs, ys, extent = _grid_extent(x, nx, ny, h)
-    w = np.ma.masked_where(~active.reshape(ny, nx), vorticity(u, nx, ny, h))
-    lim = float(np.percentile(np.abs(w.compressed()), 99)) or 1.0
-    fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=110)
-    im = ax.imshow(w, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
-    ax.fill(contour[:, 0], contour[:, 1], color="0.85", ec="k", lw=0.8)
-    fig.colorbar(im, ax=ax, label="vorticity [1/s] (range: 99th percentile)", extend="both")
-    phase = (tf % period) / period
-    ax.set_title(f"{scene['name']}: vorticity, t = {tf:.3g} s ({phase:.2f} of a cycle)")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_aspect("equal")
-    fig.tight_layout()
-    paths.append(out_dir / "vorticity.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
-    return paths
+    return path

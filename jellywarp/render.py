@@ -70,6 +70,9 @@ def render_mesh(verts: np.ndarray, tris: np.ndarray, camera: Camera, settings: R
     image = wp.zeros((camera.height, camera.width), dtype=wp.vec3, device=dev)
     forward, right, up = camera.basis()
     sun = np.asarray(settings.sun_direction, dtype=np.float64)
+    if not np.linalg.norm(sun) > 0:
+        raise SceneError(f"render.sun_direction = {list(settings.sun_direction)}: must not be zero "
+                         "(set render.sun_color = [0, 0, 0] for no sun)")
     v3 = lambda a: wp.vec3(*(float(c) for c in a))  # noqa: E731
     wp.launch(KR.render, (camera.height, camera.width),
               [mesh.id, normals, indices, v3(camera.eye), v3(forward), v3(right), v3(up),
@@ -170,6 +173,9 @@ def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=N
 
     scene, settings = run_settings(run, overrides)
     width, height = width or settings.width, height or settings.height
+    for name, value, lo in (("--width", width, 8), ("--height", height, 8), ("--spp", spp or 1, 1)):
+        if not lo <= value <= 16384:
+            raise SceneError(f"{name} {value}: allowed range is {lo} to 16384")
     out.mkdir(parents=True, exist_ok=True)
     axis = scene["bell"]["position"][0]
     nx, ny = scene["domain"]["resolution"]
@@ -181,14 +187,17 @@ def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=N
         if settings.tentacles:
             tentacles = Tentacles(settings.tentacles, settings.tentacle_length,
                                   seed=settings.seed)
-        first_centre = None
+        first = contours[0]      # render.follow = false: the camera stays on the bell's start
+        first_centre = np.array([axis, 0.5 * (first[:, 1].min() + first[:, 1].max()), 0.0])
         paths, seconds = [], 0.0
         bar = Progress(len(chosen), "render") if progress else None
         last = min(chosen[-1] + 1, len(times)) if len(chosen) else 0
         for k in range(last):
             contour = contours[k]
             if tentacles is not None:   # the tentacles trail every frame, drawn or not
-                margin = np.array([contour[0, 0] - axis, contour[0, 1]])   # node 0: the tip
+                # node 0 is the margin's tip; the root sits just below it, outside the bell
+                margin = np.array([contour[0, 0] - axis,
+                                   contour[0, 1] - 2 * settings.tentacle_radius])
                 dt = times[k] - times[k - 1] if k else 0.0
                 tentacles.update(margin, FlowSampler(f["frames/fluid/x"][k], f["frames/fluid/u"][k],
                                                      nx, ny, axis), dt)
@@ -201,8 +210,6 @@ def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=N
                 verts, tris = merge((verts, tris), *tentacles.meshes(axis,
                                                                     settings.tentacle_radius))
             centre = np.array([axis, 0.5 * (contour[:, 1].min() + contour[:, 1].max()), 0.0])
-            if first_centre is None:
-                first_centre = centre
             camera = Camera.around(centre if settings.follow else first_centre, settings,
                                    width, height)
             image = render_mesh(verts, tris, camera, settings, axis=(axis, 0.0, 0.0), spp=spp,

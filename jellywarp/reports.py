@@ -190,8 +190,10 @@ def benchmark(args) -> int:
 def substeps_report(args) -> int:
     """`jellywarp report substeps SCENE`: the paper's Table 1, time steps per cycle against wall
     time and distance swum, sub-stepped as the scene asks and with one step per paper step."""
+    from jellywarp.bell import BellKinematics
     from jellywarp.cli import check_device
     from jellywarp.run import run_scene
+    from jellywarp.swim import swim_time_step
 
     base = load_scene(args.scene, args.overrides)
     if base.bell is None:
@@ -213,11 +215,11 @@ def substeps_report(args) -> int:
             scene = load_scene(args.scene, list(args.overrides) + [
                 f"bell.steps_per_cycle={n}", f"bell.auto_substeps={auto}",
                 f"time.end={args.cycles * period}"])
+            _, substeps, wall_cfl = swim_time_step(scene, BellKinematics(scene.bell))
             summary, _ = run_scene(scene, None, device=args.device, progress=False)
             swim = summary.swim or {}
-            row = dict(steps_per_cycle=n, mode=mode, substeps=swim.get("substeps", 0),
-                       steps=summary.steps, wall_cfl=swim.get("wall_cfl", float("nan")),
-                       wall_time=summary.wall_time,
+            row = dict(steps_per_cycle=n, mode=mode, substeps=substeps, steps=summary.steps,
+                       wall_cfl=wall_cfl, wall_time=summary.wall_time,
                        distance=swim.get("distance", float("nan")) if not summary.error
                        else float("nan"), stopped=summary.error or "")
             rows.append(row)

@@ -5,7 +5,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from jellywarp.body import BodyError
 from jellywarp.fluid import FluidSimulation, SimulationError
 from jellywarp.output import RunWriter
 from jellywarp.progress import Progress
@@ -124,7 +123,7 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
                            f"KE {record.kinetic_energy:.3e}")
         if writer and last_frame_time != sim.time:
             frame()
-    except (SimulationError, BodyError) as err:
+    except SimulationError as err:   # BodyError included
         error = str(err)
     except BaseException as err:
         error = f"interrupted at step {sim.step_index}, t = {sim.time:.6g} s ({type(err).__name__})"

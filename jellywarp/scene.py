@@ -336,7 +336,8 @@ def check_scene(data: dict) -> Scene:
                              "in a closed box it only adds a hydrostatic pressure)")
     if scene.bell is not None:
         _check_bell(scene)
-    time_step(scene)
+    else:
+        time_step(scene)
     return scene
 
 

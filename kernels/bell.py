@@ -139,11 +139,12 @@ def scatter_wall_flux(index: wp.array2d(dtype=wp.int32), psi: wp.array2d(dtype=w
 
 @wp.kernel
 def reflect_off_contour(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d),
-                        contour: wp.array(dtype=wp.vec2d), wall_velocity: wp.vec2d,
+                        contour: wp.array(dtype=wp.vec2d),
+                        edge_velocity: wp.array(dtype=wp.vec2d),
                         reflected: wp.array(dtype=wp.int32)):
     """Elastic collision with the bell (sec. 4): a moved particle that ended inside the contour
-    is mirrored across the nearest edge, and its velocity relative to the wall (moving at
-    ``wall_velocity`` [m/s]) has its normal component reversed. A mirror image that is still
+    is mirrored across the nearest edge k, and its velocity relative to that edge (moving at
+    ``edge_velocity[k]`` [m/s]) has its normal component reversed. A mirror image that is still
     inside (a concave corner) is put just outside the nearest point instead. ``reflected[0]``
     counts the particles reflected."""
     i = wp.tid()
@@ -155,6 +156,7 @@ def reflect_off_contour(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d)
     best = wp.float64(1.0e300)
     c = p
     n = wp.vec2d(ZERO, ZERO)
+    nearest = int(0)
     for k in range(m):
         a = contour[k]
         b = contour[(k + 1) % m]
@@ -165,10 +167,11 @@ def reflect_off_contour(x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d)
             t = wp.clamp(wp.dot(p - a, ab) / wp.dot(ab, ab), ZERO, ONE)
             c = a + ab * t
             n = wp.normalize(wp.vec2d(ab[1], -ab[0]))
+            nearest = k
     q = p + n * (wp.float64(2.0) * wp.dot(c - p, n))
     if winding_number(q, contour) != 0:
         q = c + n * wp.float64(1.0e-9)
-    v = u[i] - wall_velocity
+    v = u[i] - edge_velocity[nearest]
     u[i] = u[i] - n * (wp.float64(2.0) * wp.min(wp.dot(v, n), ZERO))
     x[i] = q
 
@@ -208,6 +211,7 @@ def weight_gradient(d: wp.vec2d, re: wp.float64) -> wp.vec2d:
 def paper_wall_force(index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
                      x: wp.array(dtype=wp.vec2d), u: wp.array(dtype=wp.vec2d),
                      p: wp.array(dtype=wp.float64), wall: wp.array(dtype=wp.vec2d),
+                     normal: wp.array(dtype=wp.vec2d),
                      wall_velocity: wp.array(dtype=wp.vec2d), p_wall: wp.array(dtype=wp.float64),
                      ds: wp.array(dtype=wp.float64), re: wp.float64, h: wp.float64,
                      rho: wp.float64, c: wp.float64, f_press: wp.array(dtype=wp.vec2d),
@@ -221,7 +225,12 @@ def paper_wall_force(index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp
     SPH sums with particle volume h^2 and the kernel normalised on the lattice (w / (n0 h^2));
     rho-bar = rho (one density). The paper leaves the wall particle's mass open: m_k =
     rho n0 h^2 ds_k / (2 r_e) makes a uniform pressure on a flat wall push with p ds (the
-    half-plane integral of grad w is 2 r_e in the continuum), and n0 then cancels."""
+    half-plane integral of grad w is 2 r_e in the continuum), and n0 then cancels. Two
+    departures from the letter of eqs. 10-12: (p_k + p_j)/2 = p_k + (p_j - p_k)/2, and the
+    p_k part's one-sided sum is replaced by its continuum value, -p_k n_k ds_k, so the force
+    does not depend on the pressure's (arbitrary) level off the lattice's symmetry points; and
+    Pi is Monaghan's -c mu + 2 mu^2 (the paper prints -(c mu + 2 mu^2), which would pull
+    approaching bodies together)."""
     k = wp.tid()
     scale = h * h * ds[k] / (wp.float64(2.0) * re)
     fp = wp.vec2d(ZERO, ZERO)
@@ -230,10 +239,10 @@ def paper_wall_force(index: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp
         j = index[k, n]
         rkj = wall[k] - x[j]
         g = weight_gradient(rkj, re)
-        fp -= g * (wp.float64(0.5) * (p_wall[k] + p[j]))
+        fp -= g * (wp.float64(0.5) * (p[j] - p_wall[k]))
         mu = re * wp.dot(wall_velocity[k] - u[j], rkj) / (wp.dot(rkj, rkj)
                                                           + wp.float64(0.01) * re * re)
         if mu < ZERO:
             fv -= g * (rho * (-c * mu + wp.float64(2.0) * mu * mu))
-    f_press[k] = fp * scale
+    f_press[k] = fp * scale - normal[k] * (p_wall[k] * ds[k])
     f_vis[k] = fv * scale

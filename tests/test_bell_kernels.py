@@ -146,20 +146,21 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
 
 def test_reflection_mirrors_particles_out_of_the_bell_and_reverses_their_normal_speed(device, rng):
     """Particles inside the contour are mirrored across the nearest edge (NumPy transcription
-    where the mirror lands outside) and leave it; their velocity relative to the moving wall
-    keeps its tangential part and has its normal part reversed to point out; particles outside
-    are untouched."""
+    where the mirror lands outside) and leave it; their velocity relative to that edge's own
+    velocity keeps its tangential part and has its normal part reversed to point out;
+    particles outside are untouched."""
     contour = rest_contour(BellShape(0.1, 0.03, 0.008, 40))
     x = rng.uniform([-0.06, -0.01], [0.06, 0.04], size=(4000, 2))
     u = rng.normal(scale=0.05, size=x.shape)
-    wall_v = np.array([0.0, 0.02])
+    edge_v = rng.normal(scale=0.02, size=(len(contour), 2))
     inside = MplPath(contour).contains_points(x)
     assert inside.sum() > 50
     xd, ud = wp.array(x, dtype=wp.vec2d, device=device), wp.array(u, dtype=wp.vec2d, device=device)
     count = wp.zeros(1, dtype=wp.int32, device=device)
     wp.launch(KB.reflect_off_contour, len(x), [xd, ud, wp.array(contour, dtype=wp.vec2d,
                                                                  device=device),
-                                               wp.vec2d(*wall_v), count], device=device)
+                                               wp.array(edge_v, dtype=wp.vec2d, device=device),
+                                               count], device=device)
     xo, uo = xd.numpy(), ud.numpy()
     assert count.numpy()[0] == inside.sum()
     np.testing.assert_array_equal(xo[~inside], x[~inside])
@@ -177,7 +178,7 @@ def test_reflection_mirrors_particles_out_of_the_bell_and_reverses_their_normal_
         if not MplPath(contour).contains_point(q):
             np.testing.assert_allclose(xo[i], q, atol=1e-12)
             mirrored += 1
-        rel, rel_out = u[i] - wall_v, uo[i] - wall_v
+        rel, rel_out = u[i] - edge_v[k], uo[i] - edge_v[k]
         vn = np.dot(rel, n)
         np.testing.assert_allclose(rel_out, rel - 2 * min(vn, 0.0) * n, atol=1e-12)
     assert mirrored > 0.8 * inside.sum()

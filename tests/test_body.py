@@ -106,6 +106,9 @@ def test_recentre_moves_the_grid_by_whole_rows_and_keeps_the_water_in_place():
     x = sim.nodes()
     field = np.stack([np.sin(40 * x[:, 1]), x[:, 0] * x[:, 1]], axis=1)
     sim.u.assign(np.concatenate([field, np.zeros((sim.G, 2))]))
+    pressure = x[:, 0] + 10 * x[:, 1]
+    sim.p.assign(np.concatenate([pressure, np.zeros(sim.G)]))
+    active = sim.active_nodes().copy()
     h = sim.grid.spacing[1]
     moving.y = 2.5 * h
     assert moving.recentre() == 2
@@ -113,3 +116,8 @@ def test_recentre_moves_the_grid_by_whole_rows_and_keeps_the_water_in_place():
     u = sim.velocity().reshape(40, 40, 2)
     np.testing.assert_array_equal(u[:38], field.reshape(40, 40, 2)[2:])
     assert np.all(u[38:] == 0)
+    # the pressure and the bell's inactive nodes move with the water (frames stay consistent)
+    np.testing.assert_array_equal(sim.pressure().reshape(40, 40)[:38], pressure.reshape(40, 40)[2:])
+    flags = sim.active_nodes().reshape(40, 40)
+    np.testing.assert_array_equal(flags[:38], active.reshape(40, 40)[2:])
+    assert flags[38:].all() and not active.all()

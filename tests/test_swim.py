@@ -34,8 +34,8 @@ def test_a_bell_that_never_deforms_stays_and_leaves_still_water_still():
 def test_a_struck_rigid_bell_shares_its_momentum_with_the_water():
     """V1 = m V0 / (m + m_a), with m_a = 2 T / V1^2 measured independently from the kinetic
     energy T of the projected water (the pressure impulse's work): within 5% (measured -3.8%
-    at 50 x 50, -2.1% at 100 x 100 with the remapped field). The bell's added mass is some 13
-    times its own."""
+    at 50 x 50); the implicit solve's own added mass agrees with 2 T / V1^2 within 10%
+    (measured +4.2%). The bell's added mass is some 13 times its own."""
     scene = load_scene(SMALL)
     sim = FluidSimulation(scene, "cpu")
     sim.dt = 0.01
@@ -51,7 +51,7 @@ def test_a_struck_rigid_bell_shares_its_momentum_with_the_water():
     assert record.body_v == pytest.approx(moving.mass * 0.01 / (moving.mass + added), rel=0.05)
 
 
-@pytest.mark.parametrize("steps,reflected", [(20, 0), (10, 1)])
+@pytest.mark.parametrize("steps,reflected", [(20, 0), (10, 1)])   # none, and some
 def test_no_particle_ends_inside_the_bell_at_cfl_about_one(steps, reflected):
     """One step per paper step: at 20 per cycle the wall moves up to 0.89 spacings a step and no
     particle even reaches it (the water by the wall moves with it); at 10 per cycle (1.8
@@ -63,17 +63,22 @@ def test_no_particle_ends_inside_the_bell_at_cfl_about_one(steps, reflected):
     assert summary.error is None
     assert summary.swim["wall_cfl"] == pytest.approx(17.88 / steps, rel=0.01)
     assert summary.swim["particles_inside"] == 0
-    assert summary.swim["particles_reflected"] >= reflected
+    if reflected:
+        assert summary.swim["particles_reflected"] >= reflected
+    else:
+        assert summary.swim["particles_reflected"] == 0
 
 
-def test_the_paper_force_matches_a_numpy_transcription_and_archimedes():
-    """Eqs. 10-12 on the wall particles of a cylinder: the kernel equals a NumPy transcription;
-    a hydrostatic pressure p = -rho g y pushes with rho g pi R^2 within 15% (measured +8% at
-    50 x 50), as does the wall pressure force that drives the implicit update (measured +13%);
-    a uniform pressure pushes with nothing."""
+@pytest.mark.parametrize("centre", [(0.1, 0.1), (0.1013, 0.1031)])   # on and off lattice symmetry
+def test_the_paper_force_matches_a_numpy_transcription_and_archimedes(centre):
+    """Eqs. 10-12 on the wall particles of a cylinder: the kernel equals a NumPy transcription
+    (50 x 50); at 100 x 100 a hydrostatic pressure p = -rho g y pushes with rho g pi R^2 within
+    15% (measured +9.7 to +9.9%; +19.5 to +20% at 50 x 50: the wall pressure is interpolated
+    from the water side, an O(h) bias), as does the wall pressure force that drives the
+    implicit update (+5.8 to +6.7%); a uniform pressure pushes with nothing."""
     sim = FluidSimulation(load_scene(SCENES / "still_water.toml"), "cpu")
     radius = 0.025
-    moving = MovingBody(sim, lambda t: circle(radius, 64), (0.1, 0.1))
+    moving = MovingBody(sim, lambda t: circle(radius, 64), centre)
     b = moving.body
     rng = np.random.default_rng(3)
     p = rng.normal(size=sim.N)
@@ -95,12 +100,17 @@ def test_the_paper_force_matches_a_numpy_transcription_and_archimedes():
         dw = np.where(s < 1, -8 * d / re**2, 4 / re * (s - 2))
         grad = r * (dw / d)[:, None]
         scale = h * h * b.wall_ds[k] / (2 * re)
-        ref_p -= scale * np.sum(grad[:, 1] * 0.5 * (pk + p[js]))
+        ref_p -= scale * np.sum(grad[:, 1] * 0.5 * (p[js] - pk)) + pk * b.wall_n[k, 1] * b.wall_ds[k]
         mu = re * np.einsum("ij,ij->i", wall_v[k] - u[js], r) / (d**2 + 0.01 * re**2)
         pi = np.where(mu < 0, rho * (-c * mu + 2 * mu**2), 0.0)
         ref_v -= scale * np.sum(grad[:, 1] * pi)
     assert fp == pytest.approx(ref_p, rel=1e-10)
     assert fv == pytest.approx(ref_v, rel=1e-10)
+    sim = FluidSimulation(load_scene(SCENES / "still_water.toml",
+                                     ["domain.resolution=[100, 100]"]), "cpu")
+    moving = MovingBody(sim, lambda t: circle(radius, 64), centre)
+    b, x = moving.body, sim.nodes()
+    wall_v = np.zeros((len(b.wall_x), 2))
     archimedes = sim.rho * 9.81 * np.pi * radius**2
     hydrostatic = -sim.rho * 9.81 * x[:, 1]
     zero = np.zeros_like(wall_v)
