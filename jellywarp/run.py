@@ -125,6 +125,8 @@ def run_scene(scene: Scene, out_dir=None, device: str = "cpu", seed: int = 0,
             frame()
     except SimulationError as err:   # BodyError included
         error = str(err)
+        if writer and last_frame_time != sim.time:
+            frame()   # the state that failed the check, to look at
     except BaseException as err:
         error = f"interrupted at step {sim.step_index}, t = {sim.time:.6g} s ({type(err).__name__})"
         if writer:
