@@ -453,7 +453,10 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     Exact for quadratic fields, so it adds no numerical viscosity at leading order. The fit is
     done relative to the particles' weighted mean velocity, which keeps its round-off small.
     Samples hidden by the contour are left out as in remap_shepard. A node whose samples
-    cannot determine a quadratic keeps their weighted mean (Shepard's value).
+    cannot determine a quadratic keeps their weighted mean (Shepard's value). Beside a body
+    (near = 1) the fitted value is limited, component by component, to the range of its
+    samples: a one-sided fit by the wall can overshoot (by the margin's tip, a node reached
+    three times its neighbours' speed after 23 cycles of aurelia and stopped the run).
     """
     i = wp.tid()
     xi = nodes[i]
@@ -471,12 +474,16 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     bx = vec6d()
     by = vec6d()
     inv_r = ONE / radius
+    lo = wp.vec2d(wp.float64(1.0e300), wp.float64(1.0e300))
+    hi = wp.vec2d(wp.float64(-1.0e300), wp.float64(-1.0e300))
     q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xi[0]), wp.float32(xi[1]), 0.0),
                            wp.float32(radius) * 1.001)
     while wp.hash_grid_query_next(q, j):
         d = moved[j] - xi
         w = remap_weight(xi, moved[j], radius, contour, near[i])
         if w > ZERO:
+            lo = wp.vec2d(wp.min(lo[0], u_moved[j][0]), wp.min(lo[1], u_moved[j][1]))
+            hi = wp.vec2d(wp.max(hi[0], u_moved[j][0]), wp.max(hi[1], u_moved[j][1]))
             p = quadratic_basis(d * inv_r)
             m += wp.outer(p, p) * w
             du = u_moved[j] - mean
@@ -492,7 +499,10 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
             return
     ax = cholesky_solve6(l, bx)
     ay = cholesky_solve6(l, by)
-    u_nodes[i] = mean + wp.vec2d(ax[0], ay[0])
+    fit = mean + wp.vec2d(ax[0], ay[0])
+    if near[i] == 1:
+        fit = wp.vec2d(wp.clamp(fit[0], lo[0], hi[0]), wp.clamp(fit[1], lo[1], hi[1]))
+    u_nodes[i] = fit
 
 
 # --------------------------------------------------------------------------------------------
