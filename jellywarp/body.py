@@ -1,9 +1,9 @@
 """A body immersed in the node grid of a FluidSimulation, moving in y (paper sec. 4; DESIGN.md,
-step 8). Work in progress toward the swimming bell: the body's placement (which nodes are
-water, which operator pairs it cuts), the conservative wall flux, the implicit body-velocity
-pressure solve that gives the added mass, and a time step (MovingBody) with reflection off the
-body, a remap that sees no sample through it, and a grid that follows the body. Not built: r_e
-growth and a viscous wall stress near the body.
+step 8): the body's placement (which nodes are water, which operator pairs it cuts), the
+conservative wall flux, the implicit body-velocity pressure solve that gives the added mass,
+the eqs. 10-12 force, and a time step (MovingBody) with reflection off the body, a remap that
+sees no sample through it, and a grid that follows the body. Not built: r_e growth and a
+viscous wall stress near the body.
 
 The pressure is linear in the new body velocity V (P = P_a + V P_b): the wall flux that the cut
 MPS stencils miss, (u* - W).n ds per wall element with W = w + V e_y, is scattered to the nodes

@@ -8,7 +8,7 @@ from pathlib import Path
 from jellywarp.fluid import FluidSimulation, SimulationError
 from jellywarp.output import RunWriter
 from jellywarp.progress import Progress
-from jellywarp.scene import Scene, SceneError
+from jellywarp.scene import Scene
 
 
 @dataclass
