@@ -112,6 +112,18 @@ def outward_normals(p: np.ndarray) -> np.ndarray:
     return normal / np.linalg.norm(normal, axis=1, keepdims=True)
 
 
+def edge_normals(p: np.ndarray) -> np.ndarray:
+    """Unit normals of the edges p[k] -> p[k+1] of a CCW closed contour, out of the body."""
+    edge = np.roll(p, -1, axis=0) - p
+    return np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.linalg.norm(edge, axis=1)[:, None]
+
+
+def normal_part(v: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """(v.n) n for rows of v and unit normals n: the deformation velocity of re-inserted wall
+    nodes, whose tangential part is only their sliding along the contour (sec. 4)."""
+    return n * np.einsum("ij,ij->i", v, n)[:, None]
+
+
 def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
     """Offset the contour along its normals so it encloses ``area`` again (the mesoglea is
     incompressible): a uniform offset d changes the area by about d * perimeter."""
@@ -170,9 +182,7 @@ class BellKinematics:
     def wall_velocity(self, t: float, dt: float) -> np.ndarray:
         """(M, 2) normal velocity [m/s] of the contour nodes over the step t -> t + dt."""
         now = self.contour(t)
-        n = outward_normals(now)
-        v = (self.contour(t + dt) - now) / dt
-        return n * np.einsum("ij,ij->i", v, n)[:, None]
+        return normal_part((self.contour(t + dt) - now) / dt, outward_normals(now))
 
     def max_normal_speed(self, samples: int = 400) -> float:
         """Largest normal speed of a contour node over one cycle [m/s]."""

@@ -19,7 +19,7 @@ import numpy as np
 import warp as wp
 from matplotlib.path import Path as MplPath
 
-from jellywarp.bell import polygon_area
+from jellywarp.bell import edge_normals, normal_part, polygon_area
 from jellywarp.fluid import SimulationError, StepRecord
 from jellywarp.kernels import bell as KB
 from jellywarp.kernels import fluid as K
@@ -172,8 +172,7 @@ def wall_elements(contour: np.ndarray, spacing: float):
     j = np.concatenate([np.arange(p) for p in pieces])
     frac = (j + 0.5) / pieces[k]
     mid = contour[k] + frac[:, None] * edge[k]
-    normal = np.stack([edge[k, 1], -edge[k, 0]], axis=1) / length[k, None]
-    return mid, normal, length[k] / pieces[k], k, frac
+    return mid, edge_normals(contour)[k], length[k] / pieces[k], k, frac
 
 
 def edge_velocity(now: np.ndarray, later: np.ndarray, dt: float, edge: np.ndarray,
@@ -183,12 +182,6 @@ def edge_velocity(now: np.ndarray, later: np.ndarray, dt: float, edge: np.ndarra
     v = (later - now) / dt
     f = frac[:, None]
     return (1 - f) * v[edge] + f * v[(edge + 1) % len(v)]
-
-
-def normal_part(v: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """(v.n) n for rows of v and unit normals n: the deformation velocity of re-inserted wall
-    nodes, whose tangential part is only their sliding along the contour (sec. 4)."""
-    return n * np.einsum("ij,ij->i", v, n)[:, None]
 
 
 def circle(radius: float, n: int) -> np.ndarray:
@@ -334,7 +327,7 @@ class MovingBody:
         sim, b, dev = self.sim, self.body, self.sim.device
         dt, t, N, G = sim.dt, sim.time, sim.N, sim.G
         clock = time.perf_counter()
-        now, later = self.shape(t), self.shape(t + dt)
+        now, later, after = self.shape(t), self.shape(t + dt), self.shape(t + 2 * dt)
         b.place(self.y, now)
         w = normal_part(edge_velocity(now, later, dt, b.wall_edge, b.wall_frac), b.wall_n)
         clock = self._tick("placement", clock)
@@ -365,11 +358,8 @@ class MovingBody:
         wall_v = wp.vec2d(0.0, v_new)
         # each edge's velocity: its midpoint's normal deformation velocity and the bell's
         mid = np.full(len(later), 0.5)
-        edge_n = np.stack([np.roll(world_np, -1, 0)[:, 1] - world_np[:, 1],
-                           world_np[:, 0] - np.roll(world_np, -1, 0)[:, 0]], axis=1)
-        edge_n /= np.linalg.norm(edge_n, axis=1, keepdims=True)
-        edge_v = normal_part(edge_velocity(later, self.shape(t + 2 * dt), dt,
-                                           np.arange(len(later)), mid), edge_n) + [0.0, v_new]
+        edge_v = normal_part(edge_velocity(later, after, dt, np.arange(len(later)), mid),
+                             edge_normals(world_np)) + [0.0, v_new]
         self.reflected.zero_()
         wp.launch(KB.reflect_off_contour, N, [self.x_moved, self.u_moved, world,
                                                wp.array(edge_v, dtype=wp.vec2d, device=dev),
@@ -379,8 +369,8 @@ class MovingBody:
         wp.launch(K.ghost_vectors, G, [self.u_moved] + ghost_vec, device=dev)
         clock = self._tick("move", clock)
         # wall elements at the new place are samples of the wall velocity (no-slip)
-        wx, wn, _, wk, wf = wall_elements(later + b.origin + [0.0, self.y], b.wall_spacing)
-        vel = normal_part(edge_velocity(later, self.shape(t + 2 * dt), dt, wk, wf), wn)
+        wx, wn, _, wk, wf = wall_elements(world_np, b.wall_spacing)
+        vel = normal_part(edge_velocity(later, after, dt, wk, wf), wn)
         vel += [0.0, v_new]
         total = N + G + len(wx)
         if total > self.x_moved.shape[0]:
@@ -403,7 +393,7 @@ class MovingBody:
         clock = self._tick("remap", clock)
         # diagnostics: the water's energy and speed, divergences; no particle inside the body
         moved = self.x_moved.numpy()[:N]
-        inside = int(MplPath(later + b.origin + [0.0, self.y]).contains_points(moved).sum())
+        inside = int(MplPath(world_np).contains_points(moved).sum())
         sim.diag.zero_()
         g = sim.grid
         wp.launch(K.step_diagnostics, N, [sim.u, sim.div_before, sim.div_after, self.active_new,
