@@ -215,6 +215,11 @@ class BellStepRecord(StepRecord):
     inside: int = 0
     reflected: int = 0
 
+    @property
+    def energy_loss(self) -> float:
+        """The paper's energy loss E^l: the water's kinetic energy [J/m]."""
+        return self.kinetic_energy
+
 
 class MovingBody:
     """One time step of water and a body that translates in y and may deform (sec. 4 and 6).

@@ -58,8 +58,7 @@ class RunWriter:
         self._pending = []
 
     def add_step(self, record) -> None:
-        self._pending.append(tuple(getattr(record, "kinetic_energy" if k == "energy_loss" else k)
-                                   for k in self.fields))
+        self._pending.append(tuple(getattr(record, k) for k in self.fields))
 
     def _flush_steps(self) -> None:
         if not self._pending:
