@@ -116,13 +116,19 @@ class ImmersedBody:
                    self.source], device=dev)
         return self.source.numpy()
 
-    def _wall_force(self, p: np.ndarray) -> float:
-        """y force on the body [N/m] of node pressures p: -sum_k P_k n_k,y ds_k."""
+    def pressure_at_wall(self, p: np.ndarray):
+        """Carry node pressures p (N,) to the wall elements (self.p_wall); returns p on the
+        device, extended over the ghost slots (which no wall stencil reads) with zeros."""
         sim = self.sim
         p_ext = wp.array(np.concatenate([p, np.zeros(sim.G)]), dtype=wp.float64, device=sim.device)
         wp.launch(KB.wall_pressure, len(self.wall_x), [self.stencil, self.psi,
                                                         self.stencil_count, p_ext, self.p_wall],
                   device=sim.device)
+        return p_ext
+
+    def _wall_force(self, p: np.ndarray) -> float:
+        """y force on the body [N/m] of node pressures p: -sum_k P_k n_k,y ds_k."""
+        self.pressure_at_wall(p)
         p_wall = self.p_wall.numpy()[: len(self.wall_x)]
         return float(-np.sum(p_wall * self.wall_n[:, 1] * self.wall_ds))
 
@@ -278,9 +284,7 @@ class MovingBody:
         velocity (Mw, 2) [m/s]."""
         sim, b = self.sim, self.body
         mw = len(b.wall_x)
-        p_ext = wp.array(np.concatenate([p, np.zeros(sim.G)]), dtype=wp.float64, device=sim.device)
-        wp.launch(KB.wall_pressure, mw, [b.stencil, b.psi, b.stencil_count, p_ext, b.p_wall],
-                  device=sim.device)
+        p_ext = b.pressure_at_wall(p)
         wp.launch(KB.paper_wall_force, mw,
                   [b.stencil, b.stencil_count, sim.x, u, p_ext, b.wall_xd, b.wall_nd,
                    wp.array(wall_velocity, dtype=wp.vec2d, device=sim.device), b.p_wall,
