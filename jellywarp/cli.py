@@ -227,6 +227,9 @@ def _run(args) -> int:
     if scene.validation.reference == "taylor_green" and not tracking:
         print("decay rate not measured: it is fitted over every step, and a resumed run "
               "sees only those after its checkpoint")
+    elif tracking and len(tracker.times) < tracker.MIN_STEPS:
+        print(f"decay rate not measured: the run has {len(tracker.times)} step(s), the fit "
+              f"needs {tracker.MIN_STEPS}")
     if not summary.error and scene.validation.reference != "none":
         found = measure(scene, sim, tracker)
         print(f"against the {scene.validation.reference} reference: "

@@ -42,6 +42,16 @@ def _sizes(text: str) -> list[int]:
     return sizes
 
 
+def _warm_up(args, n: int) -> None:
+    """One untimed step of the scene at n nodes a side, so that Warp's kernel compilation
+    (seconds on a fresh cache) is not charged to the first timed run."""
+    from jellywarp.run import run_scene
+    scene = load_scene(args.scene, list(args.overrides) + [
+        f"domain.resolution={_resolution(load_scene(args.scene, args.overrides), n)}",
+        "time.end=1e-12"])
+    run_scene(scene, None, device=args.device, progress=False)
+
+
 def convergence_report(args) -> int:
     """`jellywarp report convergence SCENE`: table, CSV and PNG of error against wall time."""
     from jellywarp.cli import check_device
@@ -60,6 +70,7 @@ def convergence_report(args) -> int:
     settings = _settings(args.settings or "all")
     check_device(args.device)
     metric = "max_dev" if base.validation.reference == "ghia" else "l2"
+    _warm_up(args, min(sizes))
     rows = []
     for remap, lam in settings:
         for n in sizes:
@@ -155,23 +166,29 @@ def _plot_convergence(rows, settings, orders, metric, name, path):
     plt.close(fig)
 
 
-def richardson(h, q) -> dict | None:
+def richardson(h, q) -> dict:
     """Observed order p and extrapolated value q0 of q(h) = q0 + C h^p through the three finest
-    grids (Roache's generalised Richardson extrapolation, any refinement ratios); None where
-    those three do not converge monotonically (the differences change sign, or p <= 0)."""
+    grids (Roache's generalised Richardson extrapolation, any refinement ratios). Where those
+    three do not fit that form, p and q0 are NaN and ``reason`` says why; else it is empty."""
     from scipy.optimize import brentq
+    none = lambda why: dict(order=float("nan"), value=float("nan"), reason=why)
+    if len(h) < 3:
+        return none("fewer than three grids")
     order = np.argsort(h)
     (h1, h2, h3), (q1, q2, q3) = np.asarray(h, float)[order][:3], np.asarray(q, float)[order][:3]
     d21, d32 = q2 - q1, q3 - q2
     if d21 == 0 or d32 / d21 <= 0:
-        return None
+        return none("the three finest grids do not change monotonically")
     ratio = lambda p: (h3 ** p - h2 ** p) / (h2 ** p - h1 ** p) - d32 / d21   # rises with p
     lo, hi = 1e-3, 12.0
-    if ratio(lo) >= 0 or ratio(hi) <= 0:
-        return None
+    if ratio(lo) >= 0:
+        return none("the change does not shrink as h does (observed order <= 0): the three "
+                    "finest grids are not yet in the asymptotic range")
+    if ratio(hi) <= 0:
+        return none("observed order above 12: the change collapses faster than any power of h")
     p = brentq(ratio, lo, hi, xtol=1e-12)
     q0 = q1 - d21 / (h2 ** p - h1 ** p) * h1 ** p
-    return dict(order=float(p), value=float(q0))
+    return dict(order=float(p), value=float(q0), reason="")
 
 
 def swimmer_convergence(args, base) -> int:
@@ -191,6 +208,7 @@ def swimmer_convergence(args, base) -> int:
         raise SceneError(f"--cycles {cycles}: allowed range is 1 to 1000")
     check_device(args.device)
     period = base.bell.t_cont + base.bell.t_exp
+    _warm_up(args, min(sizes))
     rows = []
     for remap, lam in settings:
         for n in sizes:
@@ -217,11 +235,12 @@ def swimmer_convergence(args, base) -> int:
     for key in settings:
         sel = [r for r in rows if (r["remap"], r["laplacian_lambda"]) == key
                and np.isfinite(r["distance"])]
-        fit = richardson([r["h"] for r in sel], [r["distance"] for r in sel]) \
-            if len(sel) >= 3 else None
-        fits[key] = fit
+        fit = fits[key] = richardson([r["h"] for r in sel], [r["distance"] for r in sel])
+        # against the extrapolated value, or where there is none the finest grid's
+        fit["reference"] = fit["value"] if np.isfinite(fit["value"]) else \
+            min(sel, key=lambda r: r["h"])["distance"] if sel else float("nan")
         for r in sel:
-            r["departure"] = abs(r["distance"] / fit["value"] - 1) if fit else float("nan")
+            r["departure"] = abs(r["distance"] / fit["reference"] - 1)
     lines = [f"swimmer convergence of {base.name}: distance swum in cycle {cycles} from rest "
              f"(device {args.device})",
              f"{'remap':8} {'lambda':10} {'grid':>9} {'steps':>6} {'sub':>4} {'wall s':>8} "
@@ -237,10 +256,10 @@ def swimmer_convergence(args, base) -> int:
         fit = fits[key]
         lines.append(f"{'':8} {'':10} {'h -> 0':>9} " + (
             f"extrapolated {1e3 * fit['value']:.4f} mm, observed order {fit['order']:.2f} "
-            "(three finest grids)" if fit else
-            "no extrapolation: the three finest grids do not converge monotonically"))
+            "(three finest grids)" if not fit["reason"] else
+            f"no extrapolation ({fit['reason']}); d0 is the finest grid's"))
     lines.append("d0: the value extrapolated to h -> 0 from the three finest grids, "
-                 "d = d0 + C h^p; sub: sub-steps per paper step")
+                 "d = d0 + C h^p, else the finest grid's; sub: sub-steps per paper step")
     text = "\n".join(lines)
     print(text)
     out = Path(args.out)
@@ -269,18 +288,19 @@ def _plot_swimmer_convergence(rows, settings, fits, cycles, name, path):
         label = f"{key[0]}, {key[1]} lambda"
         line, = right.plot([r["h"] * 1e3 for r in sel], [r["distance"] * 1e3 for r in sel],
                            "o-", label=label)
-        if fit:
+        if not fit["reason"]:
             right.axhline(fit["value"] * 1e3, ls="--", color=line.get_color(), lw=0.8,
                           label=f"extrapolated {fit['value'] * 1e3:.3f} mm (order "
                                 f"{fit['order']:.2f})")
-            pts = [r for r in sel if r["departure"] > 0]
-            left.loglog([r["wall_time"] for r in pts], [r["departure"] for r in pts], "o-",
-                        color=line.get_color(), label=label)
-            for r in pts:
-                left.annotate(f"{r['nx']}x{r['ny']}", (r["wall_time"], r["departure"]),
-                              fontsize=7, textcoords="offset points", xytext=(4, 4))
+        pts = [r for r in sel if r["departure"] > 0]
+        left.loglog([r["wall_time"] for r in pts], [r["departure"] for r in pts], "o-",
+                    color=line.get_color(), label=label + (
+                        "" if not fit["reason"] else ", against its finest grid"))
+        for r in pts:
+            left.annotate(f"{r['nx']}x{r['ny']}", (r["wall_time"], r["departure"]),
+                          fontsize=7, textcoords="offset points", xytext=(4, 4))
     left.set_xlabel("wall time [s]")
-    left.set_ylabel("|distance / extrapolated - 1|")
+    left.set_ylabel("|distance / d0 - 1|, d0 extrapolated (else the finest grid's)")
     left.set_title(f"{name}: error against run time")
     left.grid(True, which="both", alpha=0.3)
     right.set_xlabel("node spacing h [mm]")
@@ -423,6 +443,7 @@ def substeps_report(args) -> int:
     check_device(args.device)
     period = base.bell.t_cont + base.bell.t_exp
     modes = (("sub-stepped", "true"), ("one step each", "false"))
+    _warm_up(args, max(base.domain.resolution))
     print(f"substeps: {base.name}, {base.domain.resolution[0]}x{base.domain.resolution[1]}, "
           f"{args.cycles} cycle(s), device {args.device}")
     print(f"{'steps/cycle':>11} {'mode':>14} {'sub-steps':>9} {'steps':>6} {'wall CFL':>8} "

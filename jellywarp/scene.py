@@ -432,9 +432,11 @@ def _check_reference(scene: Scene) -> None:
         if len(axis) != 1 or scene.fluid.body_force[axis[0]] == 0.0:
             raise SceneError("validation.reference = poiseuille needs exactly one periodic axis "
                              "(domain.periodic) and a body force along it (fluid.body_force)")
-    elif kind == "taylor_green" and scene.initial.velocity != "taylor_green":
+    elif kind == "taylor_green" and (scene.initial.velocity != "taylor_green"
+                                     or scene.initial.amplitude == 0.0):
         raise SceneError("validation.reference = taylor_green compares with the decaying "
-                         "Taylor-Green vortex: set initial.velocity = \"taylor_green\"")
+                         "Taylor-Green vortex: set initial.velocity = \"taylor_green\" and "
+                         "initial.amplitude > 0")
 
 
 def _check_bell(scene: Scene) -> None:

@@ -45,14 +45,16 @@ def fitness(distance: float, bending_energy: float, energy_loss: float, weights)
 
 def bell_creature(scene: Scene) -> Creature:
     """The bell of ``scene`` as a creature of a batch: its dt and sub-steps, and its stroke
-    over one cycle when the cycle is a whole number of steps (else over the whole run)."""
+    over one cycle when the cycle is a whole number of steps and the run is longer (else over
+    the whole run)."""
     bell, d = scene.bell, scene.domain
     kinematics = BellKinematics(bell)
     dt, substeps, wall_cfl = swim_time_step(scene, kinematics)
     steps = max(1, round(scene.time.end / dt))
     period = bell.t_cont + bell.t_exp
     per_cycle = period / dt
-    periodic = abs(per_cycle - round(per_cycle)) < 1e-6 * per_cycle
+    periodic = abs(per_cycle - round(per_cycle)) < 1e-6 * per_cycle \
+        and round(per_cycle) <= steps + 2   # a run shorter than a cycle needs only its steps
     rows = round(per_cycle) if periodic else steps + 2
     h = d.size[0] / d.resolution[0]
     table = tabulate(kinematics.contour, dt, rows, 0.5 * h, periodic,

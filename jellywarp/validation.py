@@ -23,8 +23,13 @@ class ModeAmplitude:
         self.times.append(record.time)
         self.amplitudes.append(a)
 
+    MIN_STEPS = 3
+
     def decay_rate(self) -> float:
-        """Least-squares slope of -log(amplitude) against time [1/s]."""
+        """Least-squares slope of -log(amplitude) against time [1/s]; NaN over fewer than
+        MIN_STEPS steps (no fit)."""
+        if len(self.times) < self.MIN_STEPS:
+            return float("nan")
         return float(-np.polyfit(np.array(self.times), np.log(np.array(self.amplitudes)), 1)[0])
 
 
@@ -43,7 +48,7 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
     if kind == "taylor_green":
         exact = ref.taylor_green_velocity(x, sim.time, scene)
         out = dict(l2=float(np.linalg.norm(u - exact) / np.linalg.norm(exact)))
-        if tracker is not None:
+        if tracker is not None and np.isfinite(tracker.decay_rate()):
             rate = tracker.decay_rate()
             rate0 = ref.taylor_green_decay_rate(scene)
             out.update(decay_rate=rate, decay_rate_exact=rate0, decay_error=rate / rate0 - 1.0,

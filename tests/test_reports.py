@@ -89,3 +89,47 @@ def test_plot_draws_a_frame(tmp_path, capsys):
     png = (tmp_path / "f.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     assert main(["plot", str(tmp_path / "missing.h5")]) == 2
+
+
+def test_richardson_recovers_order_and_limit_of_a_power_law():
+    from jellywarp.reports import richardson
+    q = lambda h: 3.0 + 2.0 * h ** 1.7
+    h = [0.2, 0.05, 0.1, 0.07]           # unsorted, unequal ratios: the three finest are used
+    fit = richardson(h, [q(x) for x in h])
+    assert fit["order"] == pytest.approx(1.7, abs=1e-9)
+    assert fit["value"] == pytest.approx(3.0, abs=1e-9) and fit["reason"] == ""
+    # converging from below works as well; a sign change or an equal pair gives no fit
+    assert richardson(h, [3.0 - 2.0 * x ** 0.8 for x in h])["order"] == pytest.approx(0.8)
+    assert "monotonically" in richardson([0.05, 0.07, 0.1], [1.0, 1.2, 1.1])["reason"]
+    assert "monotonically" in richardson([0.05, 0.07, 0.1], [1.0, 1.0, 1.1])["reason"]
+    assert "fewer than three" in richardson([0.05, 0.1], [1.0, 1.1])["reason"]
+    # halving h from 0.1 to 0.05 changes q more than from 0.2 to 0.1: p < 0, no fit
+    no = richardson([0.05, 0.1, 0.2], [1.0, 1.5, 1.6])
+    assert "order <= 0" in no["reason"] and np.isnan(no["value"])
+    fit = richardson([0.05, 0.1, 0.2], [1.0, 1.1, 1.3])   # exactly first order
+    assert fit["order"] == pytest.approx(1.0) and fit["value"] == pytest.approx(0.9)
+
+
+def test_swimmer_convergence_report_writes_the_distance_table(tmp_path, capsys):
+    from jellywarp.reports import richardson
+    args = ["report", "convergence", str(SCENES / "aurelia_small.toml"), "--resolutions",
+            "20,26,32", "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "extrapolated" in out or "no extrapolation" in out
+    rows = list(csv.DictReader(open(tmp_path / "aurelia_small_swim.csv")))
+    assert [(r["remap"], int(r["nx"])) for r in rows] == [
+        ("mls2", 20), ("mls2", 26), ("mls2", 32), ("shepard", 20), ("shepard", 26),
+        ("shepard", 32)]
+    for r in rows:   # one cycle: the distance is the first entry of the run's own list
+        assert float(r["distance"]) == pytest.approx(float(r["distance_per_cycle"].split()[0]),
+                                                     rel=1e-5)
+        assert 0 < float(r["distance"]) < 0.05 and float(r["wall_time"]) > 0
+    for remap in ("mls2", "shepard"):   # against the extrapolated value, else the finest grid
+        sel = [r for r in rows if r["remap"] == remap]
+        fit = richardson([float(r["h"]) for r in sel], [float(r["distance"]) for r in sel])
+        d0 = fit["value"] if not fit["reason"] else float(sel[-1]["distance"])
+        for r in sel:
+            assert float(r["departure"]) == pytest.approx(abs(float(r["distance"]) / d0 - 1))
+    png = (tmp_path / "aurelia_small_swim.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
