@@ -300,8 +300,10 @@ def _plot_swimmer_convergence(rows, settings, fits, cycles, name, path):
             left.annotate(f"{r['nx']}x{r['ny']}", (r["wall_time"], r["departure"]),
                           fontsize=7, textcoords="offset points", xytext=(4, 4))
     left.set_xlabel("wall time [s]")
-    left.set_ylabel("|distance / d0 - 1|, d0 extrapolated (else the finest grid's)")
-    left.set_title(f"{name}: error against run time")
+    left.set_ylabel("|d / d0 - 1|")
+    left.set_title(f"{name}: error against run time\n(d0 extrapolated, else the finest grid's d)",
+                   fontsize=10)
+    left.xaxis.set_minor_formatter(plt.NullFormatter())
     left.grid(True, which="both", alpha=0.3)
     right.set_xlabel("node spacing h [mm]")
     right.set_ylabel(f"distance in cycle {cycles} [mm]")
