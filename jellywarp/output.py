@@ -21,6 +21,10 @@ STEP_FIELDS = FIELDS
 BELL_STEP_FIELDS = BODY_FIELDS + ("energy_loss",)
 
 
+# what a run writes when it starts; everything else is written at its end
+CREATION_ATTRS = ("scene", "jellywarp_version", "warp_version", "device", "seed")
+
+
 class RunWriter:
     """Appends frames and per-step records to ``path``; use as a context manager."""
 
@@ -61,7 +65,12 @@ class RunWriter:
         ``steps`` step records (anything after them, written after the checkpoint, is cut)."""
         self = cls.__new__(cls)
         self.path = Path(path)
-        self.file = h5py.File(self.path, "a")
+        self.file = h5py.File(self.path, "r+")
+        f = self.file
+        if "frames/time" not in f or "steps/time" not in f or \
+                f["frames/time"].shape[0] < frames or f["steps/time"].shape[0] < steps:
+            self.file.close()
+            raise ValueError("it holds fewer frames or steps than the checkpoint")
         fr = self.file["frames"]
         for ds in [fr["time"]] + [fr["fluid"][k] for k in fr["fluid"]] + (
                 [fr["bell"]["contour"]] if "bell" in fr else []):
@@ -69,8 +78,8 @@ class RunWriter:
         self.fields = STEP_FIELDS + (BELL_STEP_FIELDS if "bell" in fr else ())
         for name in self.fields:
             self.file["steps"][name].resize((steps,))
-        for key in ("stopped", "steps", "wall_time"):
-            self.file.attrs.pop(key, None)
+        for key in set(self.file.attrs) - set(CREATION_ATTRS):   # the end's results go
+            del self.file.attrs[key]
         self.file.flush()
         self._pending = []
         return self

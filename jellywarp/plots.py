@@ -149,10 +149,10 @@ def plot_evolution(run: Path, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from jellywarp.bell import BellKinematics
-    from jellywarp.scene import check_scene
+    from jellywarp.scene import stored_scene
 
     with h5py.File(run, "r") as f:
-        scene = check_scene(tomllib.loads(f.attrs["scene"]))
+        scene = stored_scene(tomllib.loads(f.attrs["scene"]))
         g = {k: f["generations"][k][:] for k in f["generations"]}
         creatures = {k: f["creatures"][k][:] for k in ("generation", "genes", "fitness",
                                                        "feasible")}

@@ -5,11 +5,13 @@ import numpy as np
 from jellywarp.scene import Scene
 
 
-def taylor_green_decay_rate(scene: Scene) -> float:
-    """Velocity amplitude decay rate [1/s] of the standard mode: 2 nu k^2 (8 pi^2 nu on a unit box)."""
+def taylor_green_decay_rate(scene: Scene, viscosity: float | None = None) -> float:
+    """Velocity amplitude decay rate [1/s] of the standard mode: 2 nu k^2 (8 pi^2 nu on a unit
+    box), for the scene's viscosity or the one given."""
     lx, ly = scene.domain.size
     kx, ky = 2 * np.pi / lx, 2 * np.pi / ly
-    return scene.fluid.viscosity * (kx**2 + ky**2)
+    nu = scene.fluid.viscosity if viscosity is None else viscosity
+    return nu * (kx**2 + ky**2)
 
 
 def taylor_green_velocity(x: np.ndarray, t: float, scene: Scene) -> np.ndarray:

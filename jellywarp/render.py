@@ -17,7 +17,7 @@ import warp as wp
 
 from jellywarp.kernels import render as KR
 from jellywarp.mesh import Tentacles, bell_mesh, merge, vertex_normals
-from jellywarp.scene import Render, SceneError, check_scene, parse_override
+from jellywarp.scene import Render, SceneError, parse_override, stored_scene
 
 
 @dataclass
@@ -115,7 +115,7 @@ def run_settings(run: Path, overrides=()) -> tuple[dict, Render]:
         if len(keys) != 2 or keys[0] != "render":
             raise SceneError(f"--set {item}: render takes render.key=value only")
         data.setdefault("render", {})[keys[1]] = value
-    scene = check_scene(data)
+    scene = stored_scene(data)
     return data, scene.render or Render()
 
 

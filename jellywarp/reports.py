@@ -121,7 +121,7 @@ def convergence_report(args) -> int:
         order = orders.get((r["remap"], r["laplacian_lambda"]), float("nan"))
         lines.append(f"{r['remap']:8} {r['laplacian_lambda']:10} {r['nx']:>4}x{r['ny']:<4} "
                      f"{r['steps']:>6} {r['wall_time']:>8.1f} {r['error']:>10.4g} "
-                     f"{num(r['nu_effective'] / nu, '.3f', 10)} "
+                     f"{num(r['nu_effective'] / nu if nu > 0 else np.nan, '.3f', 10)} "
                      f"{num(100 * r['decay_error'], '.2f', 9)}% "
                      f"{num(r['divergence_ratio'], '.3f', 9)} {num(order, '.2f', 6)}")
     lines.append("nu_eff/nu: effective over set viscosity (from the decay rate or the fitted "
@@ -203,7 +203,7 @@ def swimmer_convergence(args, base) -> int:
     own = (base.method.remap, base.method.laplacian_lambda)
     settings = _settings(args.settings) if args.settings else list(dict.fromkeys(
         [own, ("shepard", "continuum")]))
-    cycles = args.cycles or 1
+    cycles = 1 if args.cycles is None else args.cycles
     if not 1 <= cycles <= 1000:
         raise SceneError(f"--cycles {cycles}: allowed range is 1 to 1000")
     check_device(args.device)
@@ -222,12 +222,14 @@ def swimmer_convergence(args, base) -> int:
             per = summary.swim["distance_per_cycle"] if summary.swim else []
             distance = float(per[cycles - 1]) if len(per) >= cycles and not summary.error \
                 else float("nan")
+            note = "" if summary.error or len(per) >= cycles else \
+                f"no distance: the run ended before cycle {cycles} did (time.dt does not fill it)"
             rows.append(dict(remap=remap, laplacian_lambda=lam, nx=res[0], ny=res[1], h=sim.h,
                              steps=summary.steps, wall_time=wall, distance=distance,
                              distance_per_cycle=" ".join(f"{d:.6g}" for d in per),
                              substeps=summary.swim["substeps"] if summary.swim else 0,
                              max_solver_residual=summary.max_solver_residual,
-                             stopped=summary.error or ""))
+                             stopped=summary.error or "", note=note))
             print(f"  {remap}/{lam} {res[0]}x{res[1]}: cycle {cycles} {1e3 * distance:.4f} mm, "
                   f"wall {wall:.1f} s" + (f", STOPPED: {summary.error}" if summary.error else ""),
                   flush=True)
@@ -252,7 +254,8 @@ def swimmer_convergence(args, base) -> int:
                          f"{r['steps']:>6} {r['substeps']:>4} {r['wall_time']:>8.1f} "
                          f"{1e3 * r['distance']:>11.4f} "
                          + (f"{100 * dep:>9.2f}%" if np.isfinite(dep) else f"{'-':>10}")
-                         + (f"  STOPPED: {r['stopped']}" if r["stopped"] else ""))
+                         + (f"  STOPPED: {r['stopped']}" if r["stopped"] else "")
+                         + (f"  {r['note']}" if r["note"] else ""))
         fit = fits[key]
         lines.append(f"{'':8} {'':10} {'h -> 0':>9} " + (
             f"extrapolated {1e3 * fit['value']:.4f} mm, observed order {fit['order']:.2f} "
@@ -267,7 +270,8 @@ def swimmer_convergence(args, base) -> int:
     name = f"{base.name}_swim"
     (out / f"{name}.txt").write_text(text + "\n")
     with open(out / f"{name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]) + ["departure"], restval="")
+        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys([*rows[0], "departure"])),
+                           restval="")
         w.writeheader()
         w.writerows(rows)
     _plot_swimmer_convergence(rows, settings, fits, cycles, base.name, out / f"{name}.png")
@@ -666,7 +670,7 @@ def judge(path: Path, device: str = "cpu") -> dict:
     from jellywarp.run import run_scene
     from jellywarp.scene import velocity_scale
     row = dict(case=path.stem, verdict="", cause="", steps=0, wall_time=0.0,
-               max_residual=float("nan"), kinetic_energy_growth=float("nan"),
+               max_residual=float("nan"), kinetic_energy_ratio=float("nan"),
                divergence_ratio=float("nan"))
     try:
         scene = load_scene(path)
@@ -691,15 +695,17 @@ def judge(path: Path, device: str = "cpu") -> dict:
     box = scene.domain.size[0] * scene.domain.size[1]
     reference = 0.5 * scene.fluid.density * speed**2 * box
     if energy:
-        row["kinetic_energy_growth"] = max(energy) / reference if reference > 0 else float("inf")
+        # water that never moves is stable however small its velocity scale
+        row["kinetic_energy_ratio"] = max(energy) / reference if reference > 0 else \
+            0.0 if max(energy) == 0 else float("inf")
     if ratios:
         row["divergence_ratio"] = float(np.median(ratios))
     if summary.error:
         row.update(verdict="stopped", cause=summary.error)
         return row
     broken = []
-    if not row["kinetic_energy_growth"] <= LIMITS["kinetic_energy"]:
-        broken.append(f"kinetic energy {row['kinetic_energy_growth']:.3g} of the box's at the "
+    if not row["kinetic_energy_ratio"] <= LIMITS["kinetic_energy"]:
+        broken.append(f"kinetic energy {row['kinetic_energy_ratio']:.3g} of the box's at the "
                       f"velocity scale {speed:.3g} m/s")
     if not row["divergence_ratio"] <= LIMITS["divergence_ratio"] and ratios:
         broken.append(f"median divergence ratio {row['divergence_ratio']:.3g}")
@@ -734,7 +740,7 @@ def stability_report(args) -> int:
     num = lambda v, f: "-" if not np.isfinite(v) else format(v, f)
     lines = [head] + [f"{r['case']:28} {r['verdict']:9} {r['expected']:9} {r['steps']:>6} "
                       f"{r['wall_time']:>7.1f} {num(r['max_residual'], '.2e'):>9} "
-                      f"{num(r['kinetic_energy_growth'], '.3g'):>9} "
+                      f"{num(r['kinetic_energy_ratio'], '.3g'):>9} "
                       f"{num(r['divergence_ratio'], '.3g'):>9}  {r['cause']}" for r in rows]
     agree = sum(r["agrees"] for r in rows)
     lines.append(f"{agree} of {len(rows)} cases gave the verdict they expect. Limits of a stable "
@@ -763,7 +769,7 @@ def _plot_stability(rows: list, path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 0.32 * len(rows) + 1.6), dpi=110,
                              sharey=True)
     y = np.arange(len(rows))
-    for ax, key, label in ((axes[0], "kinetic_energy_growth", "kinetic energy / KE_ref"),
+    for ax, key, label in ((axes[0], "kinetic_energy_ratio", "kinetic energy / KE_ref"),
                            (axes[1], "max_residual", "worst solver residual")):
         values = np.array([r[key] for r in rows], dtype=float)
         shown = np.where(np.isfinite(values) & (values > 0), values, np.nan)

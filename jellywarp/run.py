@@ -36,11 +36,13 @@ class RunSummary:
     path: Path | None
     error: str | None = None
     swim: dict | None = None   # a bell scene's results (swim.swim_results)
+    resumed_at: int = 0        # the step a resumed run went on from (its wall time is after it)
 
     def lines(self) -> list[str]:
+        ran = max(self.steps - self.resumed_at, 1)
         out = [f"steps {self.steps}, simulated {self.simulated_time:.4g} s with dt {self.dt:.4g} s,"
-               f" wall time {self.wall_time:.1f} s ({1e3 * self.wall_time / max(self.steps, 1):.1f}"
-               " ms/step)",
+               + (f" resumed at step {self.resumed_at}," if self.resumed_at else "")
+               + f" wall time {self.wall_time:.1f} s ({1e3 * self.wall_time / ran:.1f} ms/step)",
                f"worst relative solver residual {self.max_solver_residual:.2e}",
                f"final kinetic energy {self.kinetic_energy:.6g} J/m",
                f"max |div u| over the run: before projection {self.max_divergence_before:.3e} 1/s,"
@@ -97,10 +99,10 @@ def record_of(row: np.ndarray, step: int):
 def step_count(scene: Scene, dt: float) -> tuple[int, float]:
     """Number of steps to reach time.end and the step used. A fixed dt is kept; an automatic dt
     is shortened so that a whole number of steps fills each frame interval (frames fall on
-    multiples of output.frame_interval)."""
+    multiples of output.frame_interval), and at most one frame interval long."""
     if scene.time.dt > 0:
         return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
-    per_frame = math.ceil(scene.output.frame_interval / dt - 1e-9)
+    per_frame = max(1, math.ceil(scene.output.frame_interval / dt - 1e-9))
     dt = scene.output.frame_interval / per_frame
     return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
 
@@ -158,12 +160,12 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
     records = [[] for _ in range(B)]
     next_frame = [0.0] * B
     last_frame = [None] * B
-    ended = [False] * B
     if resume:
         if B != 1 or out_dirs is None:
             raise SceneError("a batch of one resumes, from its folder")
-        writers[0], records[0], next_frame[0] = _resume(batch, scenes[0], Path(out_dirs[0]))
-        last_frame[0] = batch.steps_taken
+        writers[0], records[0], next_frame[0] = _resume(batch, scenes[0], Path(out_dirs[0]),
+                                                        seed)
+        last_frame[0] = resumed_at = batch.steps_taken
     elif out_dirs is not None:
         for b, (s, d) in enumerate(zip(scenes, out_dirs)):
             if (Path(d) / "run.h5").exists():
@@ -187,7 +189,9 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
         w.add_frame(views[b].time, batch.node_positions(b), batch.velocity(b),
                     batch.node_pressure(b), batch.active_nodes(b), contour)
         last_frame[b] = views[b].step_index
-        _write_checkpoint(w.path.parent, batch, b, scenes[b], w, next_frame[b], seed, scheduled)
+        if B == 1:   # only a batch of one resumes (jellywarp run --resume)
+            _write_checkpoint(w.path.parent, batch, b, scenes[b], w, next_frame[b], seed,
+                              scheduled)
 
     def flush(state):
         """Hand the records of the steps since the last flush to the files and the callback;
@@ -254,10 +258,13 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
             bar.close()
     wall = time.perf_counter() - t0
     summaries = [_summary(batch, b, scenes[b], records[b], wall, writers[b]) for b in range(B)]
+    if resume:
+        summaries[0].resumed_at = resumed_at
     return summaries, batch
 
 
 CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_VERSION = 1
 
 
 def _write_checkpoint(folder: Path, batch, b: int, scene: Scene, writer, next_frame: float,
@@ -266,7 +273,8 @@ def _write_checkpoint(folder: Path, batch, b: int, scene: Scene, writer, next_fr
     A frame off the schedule (the last state of a run that ended) is not kept by a resume."""
     import json
     import os
-    meta = dict(scene=scene_to_toml(scene), next_frame=next_frame, seed=seed, scheduled=scheduled,
+    meta = dict(version=CHECKPOINT_VERSION, scene=scene_to_toml(scene), next_frame=next_frame,
+                seed=seed, scheduled=scheduled,
                 frames=int(writer.file["frames/time"].shape[0]),
                 records=int(writer.file["steps/time"].shape[0]), device=str(batch.device))
     tmp = folder / (CHECKPOINT + ".tmp.npz")
@@ -274,22 +282,36 @@ def _write_checkpoint(folder: Path, batch, b: int, scene: Scene, writer, next_fr
     os.replace(tmp, folder / CHECKPOINT)
 
 
-def _resume(batch, scene: Scene, folder: Path):
+def _resume(batch, scene: Scene, folder: Path, seed: int):
     """Put the batch of one back at its checkpoint in ``folder``: (writer, records, next frame)."""
     import json
     import tomllib
+    import zipfile
     from jellywarp.scene import check_scene, with_value
     path = folder / CHECKPOINT
     if not path.is_file():
         raise SceneError(f"--resume {folder}: no {CHECKPOINT} there (no run, or one killed before "
                          "its first frame: start it again)")
-    with np.load(path) as data:
-        state = {k: data[k] for k in data.files if k != "meta"}
-        meta = json.loads(str(data["meta"]))
-    stored = check_scene(tomllib.loads(meta["scene"]))
+    if not (folder / "run.h5").is_file():
+        raise SceneError(f"--resume {folder}: {CHECKPOINT} is there but run.h5 is not: start "
+                         "the run again")
+    try:
+        with np.load(path) as data:
+            state = {k: data[k] for k in data.files if k != "meta"}
+            meta = json.loads(str(data["meta"]))
+        if meta.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"checkpoint version {meta.get('version')}, this jellywarp reads "
+                             f"{CHECKPOINT_VERSION}")
+        stored = check_scene(tomllib.loads(meta["scene"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        raise SceneError(f"--resume {folder}: {CHECKPOINT} cannot be read ({err}): start the "
+                         "run again") from None
     if with_value(stored, "time.end", scene.time.end) != scene:
         raise SceneError(f"--resume {folder}: the scene differs from the one that run was made "
                          "with in more than time.end (only the end time can change)")
+    if meta["seed"] != seed:
+        raise SceneError(f"--resume {folder}: that run was made with --seed {meta['seed']}; "
+                         "give the same seed")
     if int(state["status"]) == K.FAILED:
         raise SceneError(f"--resume {folder}: that run stopped on a check at step "
                          f"{int(state['step_count'])}; it cannot go on")
@@ -303,7 +325,11 @@ def _resume(batch, scene: Scene, folder: Path):
     batch.restore(0, state)
     batch.restore(0, dict(status=np.int32(K.RUNNING)))   # a finished run goes on to the later end
     frames = meta["frames"] - (not meta["scheduled"])
-    writer = RunWriter.reopen(folder / "run.h5", frames, meta["records"])
+    try:
+        writer = RunWriter.reopen(folder / "run.h5", frames, meta["records"])
+    except (OSError, KeyError, ValueError) as err:
+        raise SceneError(f"--resume {folder}: run.h5 cannot be continued ({err}): start the run "
+                         "again") from None
     writer.file.attrs["scene"] = scene_to_toml(scene)
     return writer, [writer.records()], meta["next_frame"]
 

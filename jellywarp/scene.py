@@ -409,6 +409,14 @@ def check_scene(data: dict) -> Scene:
     return scene
 
 
+def stored_scene(tree: dict) -> Scene:
+    """A scene read back from a run's file, to draw or render it: checked as a scene file but
+    for its validation reference (what the run compared against, which reading does not need
+    and an older file may name in a way this version refuses)."""
+    tree = dict(tree, validation=dict(tree.get("validation", {}), reference="none"))
+    return check_scene(tree)
+
+
 def _check_reference(scene: Scene) -> None:
     """What a run will compare against must fit the scene: checked before any work."""
     kind, d = scene.validation.reference, scene.domain
@@ -429,14 +437,20 @@ def _check_reference(scene: Scene) -> None:
                              "validation.reference = \"none\" or a tabulated Re")
     elif kind == "poiseuille":
         axis = [a for a in range(2) if d.periodic[a]]
-        if len(axis) != 1 or scene.fluid.body_force[axis[0]] == 0.0:
-            raise SceneError("validation.reference = poiseuille needs exactly one periodic axis "
-                             "(domain.periodic) and a body force along it (fluid.body_force)")
+        walls = [getattr(d, f"{s}_velocity") for s in ("left", "right", "bottom", "top")]
+        if len(axis) != 1 or scene.fluid.body_force[axis[0]] == 0.0 \
+                or scene.fluid.viscosity == 0.0 or any(any(v) for v in walls):
+            raise SceneError("validation.reference = poiseuille compares with body-force-driven "
+                             "channel flow: exactly one periodic axis (domain.periodic), a body "
+                             "force along it (fluid.body_force), walls at rest "
+                             "(domain.*_velocity) and a viscous fluid (fluid.viscosity)")
     elif kind == "taylor_green" and (scene.initial.velocity != "taylor_green"
-                                     or scene.initial.amplitude == 0.0):
+                                     or scene.initial.amplitude == 0.0 or not all(d.periodic)
+                                     or any(scene.fluid.body_force)):
         raise SceneError("validation.reference = taylor_green compares with the decaying "
                          "Taylor-Green vortex: set initial.velocity = \"taylor_green\" and "
-                         "initial.amplitude > 0")
+                         "initial.amplitude > 0, in a box periodic both ways (domain.periodic) "
+                         "without a body force (fluid.body_force)")
 
 
 def _check_bell(scene: Scene) -> None:

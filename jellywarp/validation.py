@@ -51,8 +51,10 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
         if tracker is not None and np.isfinite(tracker.decay_rate()):
             rate = tracker.decay_rate()
             rate0 = ref.taylor_green_decay_rate(scene)
-            out.update(decay_rate=rate, decay_rate_exact=rate0, decay_error=rate / rate0 - 1.0,
-                       nu_effective=scene.fluid.viscosity * rate / rate0)
+            out.update(decay_rate=rate, decay_rate_exact=rate0)
+            if rate0 > 0:   # inviscid: no relative error, the effective viscosity still is one
+                out["decay_error"] = rate / rate0 - 1.0
+            out["nu_effective"] = rate / ref.taylor_green_decay_rate(scene, 1.0)
         return out
     if kind == "poiseuille":
         exact = ref.poiseuille_velocity(x, scene)

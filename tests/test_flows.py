@@ -172,3 +172,15 @@ def test_poiseuille_profile():
     m = measure(sc, sim)
     assert m["l2"] < 0.02, m
     assert abs(m["nu_effective"] / sc.fluid.viscosity - 1) < 0.02
+
+
+def test_inviscid_taylor_green_reports_an_effective_viscosity_not_a_relative_error():
+    scene = load_scene(SCENES / "taylor_green.toml", ["fluid.viscosity=0.0",
+                                                      "domain.resolution=[16,16]", "time.end=0.3"])
+    tracker = ModeAmplitude(scene)
+    summary, sim = run_scene(scene, None, progress=False, on_step=tracker)
+    m = measure(scene, sim, tracker)
+    assert m["decay_rate_exact"] == 0.0 and "decay_error" not in m
+    # the decay is the method's own viscosity: nu_eff = rate / (kx^2 + ky^2), positive
+    k2 = (2 * np.pi / scene.domain.size[0]) ** 2 + (2 * np.pi / scene.domain.size[1]) ** 2
+    assert m["nu_effective"] == pytest.approx(m["decay_rate"] / k2) and m["nu_effective"] > 0

@@ -96,7 +96,7 @@ def invalid_scene(draw):
             lambda n: n not in known))
         value = draw(st.one_of(st.integers(), st.floats(allow_nan=False), st.text(max_size=5)))
         (tree.setdefault(section, {}) if section else tree)[name] = value
-        return tree, name
+        return tree, f"unknown key {section + '.' if section else ''}{name}"
     if kind == "section":
         section = draw(st.sampled_from(SECTIONS))
         tree[section] = draw(st.one_of(st.integers(), st.text(max_size=5), st.lists(

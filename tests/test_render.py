@@ -200,6 +200,24 @@ def test_render_command_writes_frames_and_a_video(swim_run, tmp_path):
     assert len(videos) == 1 and videos[0].stat().st_size > 0
 
 
+def test_render_reads_a_file_whose_reference_this_version_refuses(swim_run, tmp_path):
+    # what the run compared against does not matter to a render (an older file may name a
+    # reference the scene check now refuses for this scene)
+    import shutil
+    import h5py
+    from jellywarp.cli import main
+    old = tmp_path / "old.h5"
+    shutil.copy(swim_run, old)
+    with h5py.File(old, "a") as f:
+        f.attrs["scene"] = f.attrs["scene"] + '\n[validation]\nreference = "poiseuille"\n' \
+            if "[validation]" not in f.attrs["scene"] else \
+            f.attrs["scene"].replace('reference = "none"', 'reference = "poiseuille"')
+        assert 'reference = "poiseuille"' in f.attrs["scene"]
+    assert main(["render", str(old), "--out", str(tmp_path / "r"), "--width", "16", "--height",
+                 "12", "--spp", "1", "--frames", "0:1", "--quiet"]) == 0
+    assert (tmp_path / "r" / "frame_00000.png").is_file()
+
+
 def test_export_writes_a_pvd_series_that_pyvista_loads(swim_run, tmp_path):
     import pyvista as pv
     from jellywarp.cli import main

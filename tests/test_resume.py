@@ -14,6 +14,7 @@ import pytest
 from PIL import Image
 
 from jellywarp.cli import main
+from jellywarp.output import CREATION_ATTRS, RunWriter
 from jellywarp.run import CHECKPOINT, run_scene
 from jellywarp.scene import load_scene
 
@@ -97,11 +98,13 @@ def test_killed_run_keeps_its_frames_and_resumes_bit_identical(tmp_path, seed):
 
 
 def test_finished_run_goes_on_to_a_later_end(tmp_path, capsys):
-    direct = _direct(tmp_path, 0.6)
+    # the first part is shorter than a cycle (its stroke table holds only its own steps), the
+    # whole run longer (one cycle's table, wrapping)
+    direct = _direct(tmp_path, 1.2)
     out = tmp_path / "two_parts"
     run_scene(load_scene(SCENE, SETTINGS + ["time.end=0.33"]), out, progress=False)
     args = ["run", SCENE, "--quiet", "--resume", str(out)] + sum(
-        (["--set", s] for s in SETTINGS + ["time.end=0.6"]), [])
+        (["--set", s] for s in SETTINGS + ["time.end=1.2"]), [])
     assert main(args) == 0
     _assert_identical(direct, out / "run.h5")
     # at its end already: nothing to do, said so, the file untouched
@@ -122,6 +125,25 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys):
     assert f"no {CHECKPOINT} there" in capsys.readouterr().err
     after = _datasets(out / "run.h5")[0]
     assert all(np.array_equal(before[k], after[k]) for k in before)
+    resume = ["run", SCENE, "--quiet", "--resume", str(out), "--set", "time.end=0.4"] + sum(
+        (["--set", s] for s in SETTINGS), [])
+    # a checkpoint that cannot be read, and one without its run.h5: refused, nothing made
+    (out / CHECKPOINT).rename(out / "kept.npz")
+    (out / CHECKPOINT).write_bytes(b"PK\x03\x04 not a whole zip file")
+    assert main(resume) == 2
+    assert f"{CHECKPOINT} cannot be read" in capsys.readouterr().err
+    (out / "kept.npz").replace(out / CHECKPOINT)
+    (out / "run.h5").rename(out / "kept.h5")
+    assert main(resume) == 2
+    assert "run.h5 is not" in capsys.readouterr().err and not (out / "run.h5").exists()
+    # reopened to go on, the file keeps what a run writes at its start and drops its results
+    (out / "kept.h5").replace(out / "run.h5")
+    with h5py.File(out / "run.h5", "r") as f:
+        assert {"distance", "fitness", "max_solver_residual", "steps"} <= set(f.attrs)
+    RunWriter.reopen(out / "run.h5", 2, 4).file.close()
+    with h5py.File(out / "run.h5", "r") as f:
+        assert set(f.attrs) == set(CREATION_ATTRS)
+        assert f["frames/time"].shape == (2,) and f["steps/time"].shape == (4,)
 
 
 def test_second_run_into_a_folder_replaces_the_first(tmp_path, capsys):

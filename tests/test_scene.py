@@ -131,3 +131,16 @@ def test_the_cli_runs_a_bell_scene_and_refuses_one_that_does_not_fit(tmp_path, c
                  "--set", "bell.position=[0.1, 0.005]"]) == 2
     assert "does not fit the box" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_an_automatic_step_is_at_most_one_frame_interval():
+    # water that barely moves: the CFL step, ~5e6 s, is over 1e9 frame intervals of 1 ms
+    from jellywarp.run import step_count
+    from jellywarp.scene import time_step
+    scene = load_scene(SCENES / "cavity.toml", ["domain.top_velocity=[1e-9, 0.0]",
+                                                "fluid.viscosity=0.0", "validation.reference=none",
+                                                "output.frame_interval=1e-3",
+                                                "time.end=3.5e-3"])
+    assert time_step(scene) > 1e6
+    steps, dt = step_count(scene, time_step(scene))
+    assert dt == pytest.approx(1e-3) and steps == 4

@@ -15,7 +15,7 @@ CATALOGUE = Path(__file__).resolve().parent.parent / "scenes" / "stability"
 CASES = stability_cases(CATALOGUE)
 
 
-def test_the_catalogue_holds_at_least_fifteen_cases_of_each_verdict_expected():
+def test_the_catalogue_holds_at_least_fifteen_cases_and_every_verdict():
     verdicts = [c["expected"] for c in CASES]
     assert len(CASES) >= 15
     assert {"stable", "stopped", "refused"} == set(verdicts)
