@@ -171,21 +171,21 @@ def richardson(h, q) -> dict:
     grids (Roache's generalised Richardson extrapolation, any refinement ratios). Where those
     three do not fit that form, p and q0 are NaN and ``reason`` says why; else it is empty."""
     from scipy.optimize import brentq
-    none = lambda why: dict(order=float("nan"), value=float("nan"), reason=why)
+    no_fit = lambda why: dict(order=float("nan"), value=float("nan"), reason=why)
     if len(h) < 3:
-        return none("fewer than three grids")
+        return no_fit("fewer than three grids")
     order = np.argsort(h)
     (h1, h2, h3), (q1, q2, q3) = np.asarray(h, float)[order][:3], np.asarray(q, float)[order][:3]
     d21, d32 = q2 - q1, q3 - q2
     if d21 == 0 or d32 / d21 <= 0:
-        return none("the three finest grids do not change monotonically")
+        return no_fit("the three finest grids do not change monotonically")
     ratio = lambda p: (h3 ** p - h2 ** p) / (h2 ** p - h1 ** p) - d32 / d21   # rises with p
     lo, hi = 1e-3, 12.0
     if ratio(lo) >= 0:
-        return none("the change does not shrink as h does (observed order <= 0): the three "
+        return no_fit("the change does not shrink as h does (observed order <= 0): the three "
                     "finest grids are not yet in the asymptotic range")
     if ratio(hi) <= 0:
-        return none("observed order above 12: the change collapses faster than any power of h")
+        return no_fit("observed order above 12: the change collapses faster than any power of h")
     p = brentq(ratio, lo, hi, xtol=1e-12)
     q0 = q1 - d21 / (h2 ** p - h1 ** p) * h1 ** p
     return dict(order=float(p), value=float(q0), reason="")
