@@ -33,6 +33,13 @@ class ModeAmplitude:
         return float(-np.polyfit(np.array(self.times), np.log(np.array(self.amplitudes)), 1)[0])
 
 
+def _relative_l2(u: np.ndarray, exact: np.ndarray) -> float:
+    """||u - exact|| / ||exact||; NaN where the reference is zero everywhere (decayed below the
+    smallest double, or never driven)."""
+    norm = np.linalg.norm(exact)
+    return float(np.linalg.norm(u - exact) / norm) if norm > 0 else float("nan")
+
+
 def measure(scene: Scene, sim, tracker=None) -> dict:
     """Errors of the final state; keys depend on the reference.
 
@@ -47,7 +54,7 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
     x, u = sim.nodes(), sim.velocity()
     if kind == "taylor_green":
         exact = ref.taylor_green_velocity(x, sim.time, scene)
-        out = dict(l2=float(np.linalg.norm(u - exact) / np.linalg.norm(exact)))
+        out = dict(l2=_relative_l2(u, exact))
         if tracker is not None and np.isfinite(tracker.decay_rate()):
             rate = tracker.decay_rate()
             rate0 = ref.taylor_green_decay_rate(scene)
@@ -58,10 +65,13 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
         return out
     if kind == "poiseuille":
         exact = ref.poiseuille_velocity(x, scene)
-        shape = exact / np.abs(exact).max()
+        peak = np.abs(exact).max()
+        if peak == 0.0:   # a body force too small for the profile to be a double
+            return dict(l2=float("nan"), nu_effective=float("nan"))
+        shape = exact / peak
         amp = np.sum(u * shape) / np.sum(shape * shape)
-        return dict(l2=float(np.linalg.norm(u - exact) / np.linalg.norm(exact)),
-                    nu_effective=float(scene.fluid.viscosity * np.abs(exact).max() / amp))
+        return dict(l2=_relative_l2(u, exact),
+                    nu_effective=float(scene.fluid.viscosity * peak / amp))
     if kind == "ghia":
         lid = scene.domain.top_velocity[0]
         re = ref.cavity_reynolds(scene)   # a tabulated one: checked when the scene was read
