@@ -40,8 +40,7 @@ def node_grid(scene: Scene) -> NodeGrid:
     d = scene.domain
     lo = d.origin
     hi = (lo[0] + d.size[0], lo[1] + d.size[1])
-    walls = {s: getattr(d, f"{s}_velocity") for s in ("left", "right", "bottom", "top")}
-    return NodeGrid(d.resolution[0], d.resolution[1], lo, hi, d.periodic, walls)
+    return NodeGrid(d.resolution[0], d.resolution[1], lo, hi, d.periodic, d.wall_velocities())
 
 
 def lattice_neighbour_count(radius: float) -> int:

@@ -42,13 +42,13 @@ def _sizes(text: str) -> list[int]:
     return sizes
 
 
-def _warm_up(args, n: int) -> None:
-    """One untimed step of the scene at n nodes a side, so that Warp's kernel compilation
-    (seconds on a fresh cache) is not charged to the first timed run."""
+def _warm_up(args, base, n: int) -> None:
+    """One untimed step of the scene (``base``, as read) at n nodes along its longer side, so
+    that Warp's kernel compilation (seconds on a fresh cache) is not charged to the first timed
+    run."""
     from jellywarp.run import run_scene
     scene = load_scene(args.scene, list(args.overrides) + [
-        f"domain.resolution={_resolution(load_scene(args.scene, args.overrides), n)}",
-        "time.end=1e-12"])
+        f"domain.resolution={_resolution(base, n)}", "time.end=1e-12"])
     run_scene(scene, None, device=args.device, progress=False)
 
 
@@ -70,7 +70,7 @@ def convergence_report(args) -> int:
     settings = _settings(args.settings or "all")
     check_device(args.device)
     metric = "max_dev" if base.validation.reference == "ghia" else "l2"
-    _warm_up(args, min(sizes))
+    _warm_up(args, base, min(sizes))
     rows = []
     for remap, lam in settings:
         for n in sizes:
@@ -208,7 +208,7 @@ def swimmer_convergence(args, base) -> int:
         raise SceneError(f"--cycles {cycles}: allowed range is 1 to 1000")
     check_device(args.device)
     period = base.bell.t_cont + base.bell.t_exp
-    _warm_up(args, min(sizes))
+    _warm_up(args, base, min(sizes))
     rows = []
     for remap, lam in settings:
         for n in sizes:
@@ -449,7 +449,7 @@ def substeps_report(args) -> int:
     check_device(args.device)
     period = base.bell.t_cont + base.bell.t_exp
     modes = (("sub-stepped", "true"), ("one step each", "false"))
-    _warm_up(args, max(base.domain.resolution))
+    _warm_up(args, base, max(base.domain.resolution))
     print(f"substeps: {base.name}, {base.domain.resolution[0]}x{base.domain.resolution[1]}, "
           f"{args.cycles} cycle(s), device {args.device}")
     print(f"{'steps/cycle':>11} {'mode':>14} {'sub-steps':>9} {'steps':>6} {'wall CFL':>8} "

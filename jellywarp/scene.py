@@ -39,6 +39,10 @@ class Domain:
     bottom_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the bottom wall [m/s]")
     top_velocity: tuple[float, float] = _key((0.0, 0.0), "velocity of the top wall [m/s]")
 
+    def wall_velocities(self) -> dict:
+        """Side name ("left", "right", "bottom", "top") -> that wall's velocity (ux, uy) [m/s]."""
+        return {s: getattr(self, f"{s}_velocity") for s in ("left", "right", "bottom", "top")}
+
 
 @dataclass(frozen=True)
 class Fluid:
@@ -422,7 +426,7 @@ def _check_reference(scene: Scene) -> None:
     kind, d = scene.validation.reference, scene.domain
     if kind == "ghia":
         from jellywarp.reference import GHIA_U, cavity_reynolds
-        moving = [s for s in ("left", "right", "bottom") if any(getattr(d, f"{s}_velocity"))]
+        moving = [s for s, v in d.wall_velocities().items() if s != "top" and any(v)]
         if any(d.periodic) or moving or d.top_velocity[0] == 0.0 or d.size[0] != d.size[1] \
                 or scene.fluid.viscosity == 0.0:
             raise SceneError("validation.reference = ghia compares with the lid-driven cavity "
@@ -437,9 +441,8 @@ def _check_reference(scene: Scene) -> None:
                              "validation.reference = \"none\" or a tabulated Re")
     elif kind == "poiseuille":
         axis = [a for a in range(2) if d.periodic[a]]
-        walls = [getattr(d, f"{s}_velocity") for s in ("left", "right", "bottom", "top")]
         if len(axis) != 1 or scene.fluid.body_force[axis[0]] == 0.0 \
-                or scene.fluid.viscosity == 0.0 or any(any(v) for v in walls):
+                or scene.fluid.viscosity == 0.0 or any(map(any, d.wall_velocities().values())):
             raise SceneError("validation.reference = poiseuille compares with body-force-driven "
                              "channel flow: exactly one periodic axis (domain.periodic), a body "
                              "force along it (fluid.body_force), walls at rest "
@@ -528,8 +531,8 @@ def velocity_scale(scene: Scene) -> float:
         u = scene.initial.amplitude * max(1.0, d.size[1] / d.size[0])
     elif scene.initial.velocity == "uniform":
         u = scene.initial.amplitude
-    for s in ("left", "right", "bottom", "top"):
-        u = max(u, math.hypot(*getattr(d, f"{s}_velocity")))
+    for v in d.wall_velocities().values():
+        u = max(u, math.hypot(*v))
     force = math.hypot(*f.body_force)
     walled = [d.size[a] for a in range(2) if not d.periodic[a]]
     if force > 0 and f.viscosity > 0 and walled:

@@ -9,6 +9,8 @@ from jellywarp.scene import Scene
 class ModeAmplitude:
     """Tracks the Taylor-Green mode amplitude each step (an ``on_step`` callback of run_scene)."""
 
+    MIN_STEPS = 3   # the fewest steps the decay rate is fitted over
+
     def __init__(self, scene: Scene):
         self.scene = scene
         self.times, self.amplitudes = [], []
@@ -22,8 +24,6 @@ class ModeAmplitude:
         a = np.sum(u * self._shape) / np.sum(self._shape * self._shape)
         self.times.append(record.time)
         self.amplitudes.append(a)
-
-    MIN_STEPS = 3
 
     def decay_rate(self) -> float:
         """Least-squares slope of -log(amplitude) against time [1/s]; NaN over fewer than
@@ -55,8 +55,8 @@ def measure(scene: Scene, sim, tracker=None) -> dict:
     if kind == "taylor_green":
         exact = ref.taylor_green_velocity(x, sim.time, scene)
         out = dict(l2=_relative_l2(u, exact))
-        if tracker is not None and np.isfinite(tracker.decay_rate()):
-            rate = tracker.decay_rate()
+        rate = tracker.decay_rate() if tracker is not None else float("nan")
+        if np.isfinite(rate):
             rate0 = ref.taylor_green_decay_rate(scene)
             out.update(decay_rate=rate, decay_rate_exact=rate0)
             if rate0 > 0:   # inviscid: no relative error, the effective viscosity still is one

@@ -196,17 +196,18 @@ def _nest(item, like):
     return [item] * len(like) if isinstance(like, list) else item
 
 
-def _refused(tree, key):
-    with tempfile.TemporaryDirectory() as tmp:
-        path, out = Path(tmp) / "scene.toml", Path(tmp) / "out"
-        path.write_text(toml(tree))
-        code = main(["run", str(path), "--out", str(out), "--quiet"])
-        return code, out.exists()
+def _run_tree(tree, tmp: Path) -> tuple[int, Path]:
+    """`jellywarp run` on the tree written as tmp/scene.toml: its exit code and output folder."""
+    path, out = tmp / "scene.toml", tmp / "out"
+    path.write_text(toml(tree))
+    return main(["run", str(path), "--out", str(out), "--quiet"]), out
 
 
 def _check_refused(case, capsys):
     tree, key = case
-    code, written = _refused(tree, key)
+    with tempfile.TemporaryDirectory() as tmp:
+        code, out = _run_tree(tree, Path(tmp))
+        written = out.exists()
     err = capsys.readouterr().err
     assert code == 2, f"{key}: exit {code}\n{toml(tree)}"
     assert key in err, f"the message does not name {key}: {err}"
@@ -296,9 +297,7 @@ def _check_runs(tree, capsys):
     from hypothesis import assume
     assume(tree is not None)
     with tempfile.TemporaryDirectory() as tmp:
-        path, out = Path(tmp) / "scene.toml", Path(tmp) / "out"
-        path.write_text(toml(tree))
-        code = main(["run", str(path), "--out", str(out), "--quiet"])
+        code, out = _run_tree(tree, Path(tmp))
         printed = capsys.readouterr()
         assert code in (0, 1), f"exit {code}: {printed.err}\n{toml(tree)}"
         with h5py.File(out / "run.h5", "r") as f:
