@@ -184,7 +184,7 @@ class Batch:
         self.tables = tables
         self.mw = max(t.wall_x.shape[1] for t in tables)
         self.contour_nodes = tables[0].contour.shape[1]
-        self.margin = 0.3 * m.h          # nodes this close to a wall are inactive
+        self.margin = self.scene.method.inactive_band * m.h   # nodes this close are inactive
         # a node farther than this from the contour has no pair through it nor to a margin node
         self.reach = m.re_largest * 1.01 + self.margin
         self.near_within = m.remap_radius * 1.01 + self.margin

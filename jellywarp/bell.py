@@ -124,6 +124,11 @@ def normal_part(v: np.ndarray, n: np.ndarray) -> np.ndarray:
     return n * np.einsum("ij,ij->i", v, n)[:, None]
 
 
+def tangential_part(v: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """v - (v.n) n for rows of v and unit normals n."""
+    return v - normal_part(v, n)
+
+
 def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
     """Offset the contour along its normals so it encloses ``area`` again (the mesoglea is
     incompressible): a uniform offset d changes the area by about d * perimeter."""
@@ -163,6 +168,8 @@ class BellKinematics:
         self._full = self.map.displacement(self.ellipse)
         self.full_bending_energy = self.map.bending_energy()
         self.rest = self.contour_at_phase(0.0)
+        self._material = cardinal_spline(self.ellipse)   # material points, densely
+        self._material_full = self.map.displacement(self._material)
 
     def phase(self, t: float) -> float:
         from jellywarp.rbf import gait_phase
@@ -183,6 +190,15 @@ class BellKinematics:
         """(M, 2) normal velocity [m/s] of the contour nodes over the step t -> t + dt."""
         now = self.contour(t)
         return normal_part((self.contour(t + dt) - now) / dt, outward_normals(now))
+
+    def material_velocity(self, t: float, dt: float, points: np.ndarray) -> np.ndarray:
+        """(n, 2) velocity [m/s] over the step t -> t + dt of the bell's material points
+        nearest to ``points`` (n, 2) on the contour at t: a material point P of the rest
+        contour sits at P + s f(P) at phase s, so it moves by (s(t + dt) - s(t)) f(P)."""
+        s0, s1 = self.phase(t), self.phase(t + dt)
+        placed = self._material + s0 * self._material_full
+        nearest = np.argmin(((points[:, None, :] - placed[None, :, :]) ** 2).sum(-1), axis=1)
+        return (s1 - s0) / dt * self._material_full[nearest]
 
     def max_normal_speed(self, samples: int = 400) -> float:
         """Largest normal speed of a contour node over one cycle [m/s]."""

@@ -70,6 +70,9 @@ class Method:
     remap_radius: float = _key(2.1, "radius of the remap weights [node spacings]", lo=1.2, hi=5.0)
     max_radius_ratio: float = _key(1.5, "largest r_e over the base r_e when a node has few "
                                    "neighbours", lo=1.0, hi=3.0)
+    inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
+                                "like the nodes under it [node spacings] (MPS operators are "
+                                "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,12 @@ class Bell:
                       "in the bell's velocity, with the added mass) or paper (eqs. 10-12, "
                       "explicit)", choices=("implicit", "paper"))
     sound_speed: float = _key(1.0, "c of eq. 12's artificial viscosity [m/s]", lo=0.0)
+    wall_tangential: str = _key("discard", "the tangential velocity of the wall samples that "
+                                "carry no-slip into the remap: discard (the paper's: only the "
+                                "normal deformation velocity, the re-inserted nodes' sliding "
+                                "dropped) or material (the tangential velocity of the bell's "
+                                "material points under the thin-plate map)",
+                                choices=("discard", "material"))
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from jellywarp.bell import edge_normals, normal_part, polygon_area
+from jellywarp.bell import edge_normals, normal_part, polygon_area, tangential_part
 from jellywarp.kernels import bell as KB
 
 
@@ -75,11 +75,14 @@ def edge_velocity(now: np.ndarray, later: np.ndarray, dt: float, edge: np.ndarra
 
 
 def tabulate(shape, dt: float, rows: int, wall_spacing: float, periodic: bool,
-             bending=None) -> StrokeTable:
+             bending=None, material=None) -> StrokeTable:
     """The table of a body whose body-frame contour at time t is ``shape(t)`` (M, 2), over
     ``rows`` steps of ``dt`` [s]; ``bending(t)`` its bending energy (0 if None); wall elements
-    at most ``wall_spacing`` [m] long. Only the normal part of the deformation velocity is kept:
-    the nodes are re-inserted evenly every step, so they slide along the contour (sec. 4)."""
+    at most ``wall_spacing`` [m] long. The nodes are re-inserted evenly every step, so they
+    slide along the contour: only the normal part of their velocity is kept (sec. 4). With
+    ``material(t, dt, points)`` -> (n, 2), the velocity of the body's material points at
+    ``points``, the wall elements' velocities get its tangential part (their normal part, and
+    so the wall's flux, is unchanged)."""
     contours = np.array([shape(k * dt) for k in range(rows)])
     following = np.roll(contours, -1, axis=0) if periodic else np.concatenate(
         [contours[1:], contours[-1:]])
@@ -96,6 +99,8 @@ def tabulate(shape, dt: float, rows: int, wall_spacing: float, periodic: bool,
         c = len(x)
         wall_x[k, :c], wall_n[k, :c], wall_ds[k, :c] = x, n, ds
         wall_v[k, :c] = normal_part(edge_velocity(now, later, dt, edge, frac), n)
+        if material is not None:
+            wall_v[k, :c] += tangential_part(material(k * dt, dt, x), n)
         edge_v[k] = normal_part(edge_velocity(now, later, dt, np.arange(m), mid),
                                 edge_normals(now))
     energy = np.array([bending(k * dt) if bending else 0.0 for k in range(rows)])

@@ -57,8 +57,9 @@ def bell_creature(scene: Scene) -> Creature:
         and round(per_cycle) <= steps + 2   # a run shorter than a cycle needs only its steps
     rows = round(per_cycle) if periodic else steps + 2
     h = d.size[0] / d.resolution[0]
+    material = kinematics.material_velocity if bell.wall_tangential == "material" else None
     table = tabulate(kinematics.contour, dt, rows, 0.5 * h, periodic,
-                     kinematics.bending_energy)
+                     kinematics.bending_energy, material)
     return Creature(dt, steps, table, origin=tuple(bell.position), follow=bell.follow,
                     paper_drive=bell.drive == "paper", sound_speed=bell.sound_speed,
                     info=dict(substeps=substeps, wall_cfl=wall_cfl, period=period))
