@@ -139,7 +139,40 @@ def keep_area(p: np.ndarray, area: float, iterations: int = 3) -> np.ndarray:
     return q
 
 
-class BellKinematics:
+class Kinematics:
+    """A body's prescribed stroke in its own frame: ``contour(t)`` (M, 2) [m] over a cycle of
+    ``period`` [s], and what the run derives from it. ``bending_energy(t)`` is NaN where the
+    stroke has no thin-plate map to define it (a replayed one)."""
+
+    period: float
+
+    def contour(self, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def bending_energy(self, t: float) -> float:
+        return float("nan")
+
+    def wall_velocity(self, t: float, dt: float) -> np.ndarray:
+        """(M, 2) normal velocity [m/s] of the contour nodes over the step t -> t + dt."""
+        now = self.contour(t)
+        return normal_part((self.contour(t + dt) - now) / dt, outward_normals(now))
+
+    def max_normal_speed(self, samples: int = 400) -> float:
+        """Largest normal speed of a contour node over one cycle [m/s]."""
+        dt = self.period / samples
+        return max(float(np.abs(np.linalg.norm(self.wall_velocity(k * dt, dt), axis=1)).max())
+                   for k in range(samples))
+
+
+def kinematics_of(bell) -> Kinematics:
+    """The stroke a [bell] section describes: the thin-plate one or one replayed from a file."""
+    if bell.kinematics == "file":
+        from jellywarp.replay import ReplayKinematics
+        return ReplayKinematics(bell)
+    return BellKinematics(bell)
+
+
+class BellKinematics(Kinematics):
     """The prescribed stroke of a bell (sec. 3 and 6, steps 2-3), in the bell's own frame.
 
     At gait phase s the contour is the evenly resampled ellipse contour E mapped by P + s f(P)
@@ -167,6 +200,7 @@ class BellKinematics:
                               np.array(bell.rest_controls), np.array(bell.contracted_controls))
         self._full = self.map.displacement(self.ellipse)
         self.full_bending_energy = self.map.bending_energy()
+        self.period = bell.t_cont + bell.t_exp
         self.rest = self.contour_at_phase(0.0)
         self._material = cardinal_spline(self.ellipse)   # material points, densely
         self._material_full = self.map.displacement(self._material)
@@ -186,11 +220,6 @@ class BellKinematics:
         """h^T A^-1 h of the deformation at time t (sec. 5), dimensionless."""
         return self.phase(t) ** 2 * self.full_bending_energy
 
-    def wall_velocity(self, t: float, dt: float) -> np.ndarray:
-        """(M, 2) normal velocity [m/s] of the contour nodes over the step t -> t + dt."""
-        now = self.contour(t)
-        return normal_part((self.contour(t + dt) - now) / dt, outward_normals(now))
-
     def material_velocity(self, t: float, dt: float, points: np.ndarray) -> np.ndarray:
         """(n, 2) velocity [m/s] over the step t -> t + dt of the bell's material points
         nearest to ``points`` (n, 2) on the contour at t: a material point P of the rest
@@ -199,10 +228,3 @@ class BellKinematics:
         placed = self._material + s0 * self._material_full
         nearest = np.argmin(((points[:, None, :] - placed[None, :, :]) ** 2).sum(-1), axis=1)
         return (s1 - s0) / dt * self._material_full[nearest]
-
-    def max_normal_speed(self, samples: int = 400) -> float:
-        """Largest normal speed of a contour node over one cycle [m/s]."""
-        period = self.bell.t_cont + self.bell.t_exp
-        dt = period / samples
-        return max(float(np.abs(np.linalg.norm(self.wall_velocity(k * dt, dt), axis=1)).max())
-                   for k in range(samples))

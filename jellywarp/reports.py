@@ -434,7 +434,7 @@ def benchmark(args) -> int:
 def substeps_report(args) -> int:
     """`jellywarp report substeps SCENE`: the paper's Table 1, time steps per cycle against wall
     time and distance swum, sub-stepped as the scene asks and with one step per paper step."""
-    from jellywarp.bell import BellKinematics
+    from jellywarp.bell import kinematics_of
     from jellywarp.cli import check_device
     from jellywarp.run import run_scene
     from jellywarp.swim import swim_time_step
@@ -460,7 +460,7 @@ def substeps_report(args) -> int:
             scene = load_scene(args.scene, list(args.overrides) + [
                 f"bell.steps_per_cycle={n}", f"bell.auto_substeps={auto}",
                 f"time.end={args.cycles * period}"])
-            _, substeps, wall_cfl = swim_time_step(scene, BellKinematics(scene.bell))
+            _, substeps, wall_cfl = swim_time_step(scene, kinematics_of(scene.bell))
             summary, _ = run_scene(scene, None, device=args.device, progress=False)
             swim = summary.swim or {}
             row = dict(steps_per_cycle=n, mode=mode, substeps=substeps, steps=summary.steps,
@@ -690,8 +690,8 @@ def judge(path: Path, device: str = "cpu") -> dict:
                max_residual=summary.max_solver_residual)
     speed = velocity_scale(scene)
     if scene.bell is not None:
-        from jellywarp.bell import BellKinematics
-        speed = max(speed, BellKinematics(scene.bell).max_normal_speed())
+        from jellywarp.bell import kinematics_of
+        speed = max(speed, kinematics_of(scene.bell).max_normal_speed())
     box = scene.domain.size[0] * scene.domain.size[1]
     reference = 0.5 * scene.fluid.density * speed**2 * box
     if energy:

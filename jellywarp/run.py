@@ -58,6 +58,16 @@ class RunSummary:
                     f"fitness (eq. 13) {s['fitness']:.5g} = w_v D - w_b E^b - w_e E^l with D "
                     f"{s['distance']:.4g} m, E^b {s['bending_energy']:.4g}, E^l "
                     f"{s['energy_loss']:.4g} J/m"]
+            if math.isfinite(s["steady_change"]):
+                n = len(s["distance_per_cycle"])
+                out.append(f"bell: mean of cycles {n - 4}-{n} {1e3 * s['steady_distance_per_cycle']:.3f}"
+                           f" mm per cycle, {100 * s['steady_change']:+.1f}% from cycles "
+                           f"{n - 9}-{n - 5} (steady within 3%: "
+                           f"{'yes' if abs(s['steady_change']) <= 0.03 else 'no'})")
+            if "area_correction" in s:
+                out.append(f"bell: replayed stroke; its area kept by a correction of up to "
+                           f"{100 * s['area_correction']:.2f}% of the file's; E^b undefined "
+                           "(no thin-plate map), so eq. 13 too unless fitness.w_b = 0")
         if self.path:
             out.append(f"wrote {self.path}")
         if self.error:

@@ -109,6 +109,13 @@ class Validation:
 
 @dataclass(frozen=True)
 class Bell:
+    kinematics: str = _key("thin_plate", "the stroke: thin_plate (the rest contour of diameter, "
+                           "height and thickness moved by the thin-plate map of the control "
+                           "points, the paper's) or file (contours replayed from "
+                           "bell.kinematics_file)", choices=("thin_plate", "file"))
+    kinematics_file: str = _key("", "with bell.kinematics = file: an NPZ or CSV file of the "
+                                "contour at phases of the cycle (README, \"Replayed "
+                                "kinematics\"); relative to the scene file's folder")
     diameter: float = _key(0.10, "exumbrella diameter across the margin [m]", lo=0.0, lo_open=True)
     height: float = _key(0.03, "exumbrella height, margin to apex [m]", lo=0.0, lo_open=True)
     thickness: float = _key(0.008, "bell thickness, exumbrella to subumbrella [m]", lo=0.0,
@@ -348,6 +355,10 @@ def load_scene(path, overrides: typing.Sequence[str] = ()) -> Scene:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise SceneError(f"{path}: not valid TOML ({err})") from None
+    bell = data.get("bell")
+    if isinstance(bell, dict) and isinstance(bell.get("kinematics_file"), str) \
+            and bell["kinematics_file"]:   # the scene's own file names it from its folder
+        bell["kinematics_file"] = str((path.parent / bell["kinematics_file"]).resolve())
     for text in overrides:
         keys, value = parse_override(text)
         table = data
@@ -469,6 +480,13 @@ def _check_bell(scene: Scene) -> None:
     """The bell can exist, its control points pair up, and it fits the box with room to move."""
     from jellywarp.bell import BellError, BellKinematics, BellShape, rest_contour, self_intersects
     b, d = scene.bell, scene.domain
+    if b.kinematics == "file":
+        _check_replay(scene)
+        return
+    if b.kinematics_file:
+        raise SceneError(f"bell.kinematics_file = {_show(b.kinematics_file)} is set but "
+                         f"bell.kinematics = {_show(b.kinematics)}: set bell.kinematics = "
+                         "\"file\" to replay it")
     if len(b.rest_controls) != len(b.contracted_controls):
         raise SceneError(f"bell.rest_controls has {len(b.rest_controls)} points and "
                          f"bell.contracted_controls {len(b.contracted_controls)}: they must pair up")
@@ -476,15 +494,7 @@ def _check_bell(scene: Scene) -> None:
         contour = rest_contour(BellShape(b.diameter, b.height, b.thickness, b.nodes))
     except BellError as err:
         raise SceneError(str(err)) from None
-    points = np.vstack([contour, b.contracted_controls]) + b.position
-    h = d.size[0] / d.resolution[0]
-    room = ghost_layers(scene.method) * h
-    lo, hi = np.array(d.origin) + room, np.array(d.origin) + np.array(d.size) - room
-    if np.any(points.min(axis=0) < lo) or np.any(points.max(axis=0) > hi):
-        raise SceneError(f"bell.position = {list(b.position)}: the bell (x {points[:, 0].min():.4g}"
-                         f" to {points[:, 0].max():.4g}, y {points[:, 1].min():.4g} to "
-                         f"{points[:, 1].max():.4g} m) does not fit the box with {room:.3g} m to "
-                         "spare on each side")
+    _check_fits(scene, np.vstack([contour, b.contracted_controls]))
     try:
         kinematics = BellKinematics(b)
     except ValueError as err:
@@ -496,11 +506,48 @@ def _check_bell(scene: Scene) -> None:
                              "contraction); move the contracted points less far")
 
 
+def _check_replay(scene: Scene) -> None:
+    """A replayed stroke's file can be read and replayed, and its body fits the box."""
+    from jellywarp.replay import KinematicsFileError, ReplayKinematics
+    b = scene.bell
+    if not b.kinematics_file:
+        raise SceneError('bell.kinematics = "file" needs bell.kinematics_file (an NPZ or CSV '
+                         "file of contours)")
+    if b.wall_tangential == "material":
+        raise SceneError('bell.wall_tangential = "material" needs the thin-plate map to say '
+                         'where the material points go; a replayed stroke (bell.kinematics = '
+                         '"file") has none: use "discard"')
+    try:
+        kinematics = ReplayKinematics(b)
+    except KinematicsFileError as err:
+        raise SceneError(str(err)) from None
+    _check_fits(scene, np.vstack([kinematics.contour_at_phase(p)
+                                  for p in np.linspace(0.0, 1.0, 21)]))
+
+
+def _check_fits(scene: Scene, points: np.ndarray) -> None:
+    """The body's points (n, 2) in its frame, placed at bell.position, fit inside the box with
+    the ghost layers to spare."""
+    b, d = scene.bell, scene.domain
+    points = points + b.position
+    h = d.size[0] / d.resolution[0]
+    room = ghost_layers(scene.method) * h
+    lo, hi = np.array(d.origin) + room, np.array(d.origin) + np.array(d.size) - room
+    if np.any(points.min(axis=0) < lo) or np.any(points.max(axis=0) > hi):
+        raise SceneError(f"bell.position = {list(b.position)}: the bell (x {points[:, 0].min():.4g}"
+                         f" to {points[:, 0].max():.4g}, y {points[:, 1].min():.4g} to "
+                         f"{points[:, 1].max():.4g} m) does not fit the box with {room:.3g} m to "
+                         "spare on each side")
+
+
 def _check_evolve(scene: Scene) -> None:
     """[evolve] needs a bell, valid control indices and ranges."""
     e = scene.evolve
     if scene.bell is None:
         raise SceneError("[evolve] evolves a bell's stroke: the scene needs a [bell] section")
+    if scene.bell.kinematics == "file":
+        raise SceneError('[evolve] evolves the thin-plate stroke\'s control points: a replayed '
+                         'stroke (bell.kinematics = "file") has none to evolve')
     n = len(scene.bell.contracted_controls)
     for k in e.controls:
         if k >= n:

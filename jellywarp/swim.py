@@ -10,12 +10,12 @@ import math
 import numpy as np
 
 from jellywarp.batch import BODY_FIELDS, FIELDS, Creature
-from jellywarp.bell import BellKinematics
+from jellywarp.bell import Kinematics, kinematics_of
 from jellywarp.scene import Scene, SceneError
 from jellywarp.stroke import tabulate
 
 
-def swim_time_step(scene: Scene, kinematics: BellKinematics) -> tuple[float, int, float]:
+def swim_time_step(scene: Scene, kinematics: Kinematics) -> tuple[float, int, float]:
     """(dt [s], sub-steps per paper step, wall CFL number of the paper step).
 
     The paper's step is the cycle over bell.steps_per_cycle (or time.dt when set). It is cut
@@ -39,8 +39,12 @@ def swim_time_step(scene: Scene, kinematics: BellKinematics) -> tuple[float, int
 
 
 def fitness(distance: float, bending_energy: float, energy_loss: float, weights) -> float:
-    """Eq. 13: w_v D - w_b E^b - w_e E^l."""
-    return weights.w_v * distance - weights.w_b * bending_energy - weights.w_e * energy_loss
+    """Eq. 13: w_v D - w_b E^b - w_e E^l. A term whose weight is zero is left out, so an
+    undefined E^b (NaN: a replayed stroke has no thin-plate map) leaves eq. 13 undefined only
+    where it counts."""
+    terms = ((weights.w_v, distance), (-weights.w_b, bending_energy),
+             (-weights.w_e, energy_loss))
+    return float(sum(w * value for w, value in terms if w != 0.0))
 
 
 def bell_creature(scene: Scene) -> Creature:
@@ -48,7 +52,7 @@ def bell_creature(scene: Scene) -> Creature:
     over one cycle when the cycle is a whole number of steps and the run is longer (else over
     the whole run)."""
     bell, d = scene.bell, scene.domain
-    kinematics = BellKinematics(bell)
+    kinematics = kinematics_of(bell)
     dt, substeps, wall_cfl = swim_time_step(scene, kinematics)
     steps = max(1, round(scene.time.end / dt))
     period = bell.t_cont + bell.t_exp
@@ -60,9 +64,23 @@ def bell_creature(scene: Scene) -> Creature:
     material = kinematics.material_velocity if bell.wall_tangential == "material" else None
     table = tabulate(kinematics.contour, dt, rows, 0.5 * h, periodic,
                      kinematics.bending_energy, material)
+    info = dict(substeps=substeps, wall_cfl=wall_cfl, period=period)
+    if bell.kinematics == "file":
+        info["area_correction"] = kinematics.area_correction
     return Creature(dt, steps, table, origin=tuple(bell.position), follow=bell.follow,
-                    paper_drive=bell.drive == "paper", sound_speed=bell.sound_speed,
-                    info=dict(substeps=substeps, wall_cfl=wall_cfl, period=period))
+                    paper_drive=bell.drive == "paper", sound_speed=bell.sound_speed, info=info)
+
+
+def steadiness(per_cycle, window: int = 5) -> dict:
+    """Whether the distance per cycle has settled: the mean of the last ``window`` cycles
+    (``steady_distance_per_cycle`` [m]) and its relative change from the ``window`` before
+    (``steady_change``); NaN for both with fewer than 2 ``window`` cycles."""
+    d = np.asarray(per_cycle, dtype=np.float64)
+    if len(d) < 2 * window:
+        return dict(steady_distance_per_cycle=float("nan"), steady_change=float("nan"))
+    last, before = d[-window:].mean(), d[-2 * window:-window].mean()
+    change = (last - before) / abs(before) if before != 0.0 else float("nan")
+    return dict(steady_distance_per_cycle=float(last), steady_change=float(change))
 
 
 def swim_results(records: np.ndarray, eq13_means: tuple, scene: Scene, info: dict) -> dict:
@@ -79,8 +97,11 @@ def swim_results(records: np.ndarray, eq13_means: tuple, scene: Scene, info: dic
     ends = [0.0] + [float(np.interp(k * period, t, y)) for k in range(1, cycles + 1)]
     distance = float(y[-1])
     eb, el = eq13_means
+    per_cycle = np.diff(ends)
+    extra = {k: info[k] for k in ("area_correction",) if k in info}
     return dict(distance=distance, mean_speed=distance / t[-1],
-                distance_per_cycle=np.diff(ends), bending_energy=eb, energy_loss=el,
+                distance_per_cycle=per_cycle, **steadiness(per_cycle), **extra,
+                bending_energy=eb, energy_loss=el,
                 fitness=fitness(distance, eb, el, scene.fitness),
                 particles_inside=int(records[:, col["inside"]].sum()),
                 particles_reflected=int(records[:, col["reflected"]].sum()),
