@@ -138,3 +138,33 @@ def test_kinematics_keep_area_follow_controls_and_push_no_net_flux():
     flux = np.sum(np.einsum("ij,ij->i", v, outward_normals(p)) * ds)
     gross = np.sum(np.abs(np.einsum("ij,ij->i", v, outward_normals(p))) * ds)
     assert gross > 0 and abs(flux) < 0.02 * gross
+
+
+def test_material_wall_velocity_adds_only_a_tangential_part():
+    """bell.wall_tangential = material: the wall elements' velocities gain the material points'
+    tangential velocity; their normal part (the wall's flux) is the discarding one's."""
+    from jellywarp.bell import BellKinematics
+    from jellywarp.scene import Bell
+    from jellywarp.stroke import tabulate
+    kin = BellKinematics(Bell())
+    dt = kin.period / 40
+    plain = tabulate(kin.contour, dt, 40, 0.002, True)
+    material = tabulate(kin.contour, dt, 40, 0.002, True, material=kin.material_velocity)
+    for k in (0, 8, 20, 30):
+        c = plain.wall_count[k]
+        n, v0, v1 = plain.wall_n[k, :c], plain.wall_v[k, :c], material.wall_v[k, :c]
+        np.testing.assert_allclose(np.einsum("ij,ij->i", v1, n), np.einsum("ij,ij->i", v0, n),
+                                   atol=1e-15)
+        np.testing.assert_allclose(np.einsum("ij,ij->i", v0, n[:, ::-1] * [1, -1]), 0.0,
+                                   atol=1e-15)
+    # mid-contraction the margins slide along the contour about as fast as they move across it
+    k = 8
+    c = plain.wall_count[k]
+    n = plain.wall_n[k, :c]
+    tangential = np.abs(np.einsum("ij,ij->i", material.wall_v[k, :c], n[:, ::-1] * [1, -1]))
+    normal = np.abs(np.einsum("ij,ij->i", plain.wall_v[k, :c], n))
+    assert tangential.max() > 0.5 * normal.max()
+    # the material points' velocity is the thin-plate map's: (s(t + dt) - s(t)) f(P)
+    p = kin.rest[:1]
+    expected = (kin.phase(dt) - kin.phase(0.0)) / dt * kin.map.displacement(p)
+    np.testing.assert_allclose(kin.material_velocity(0.0, dt, p), expected, rtol=0.05)
