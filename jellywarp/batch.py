@@ -58,7 +58,8 @@ BODY_FIELDS = ("body_y", "body_v", "added_mass", "bending_energy", "force_wall",
 class Creature:
     """One creature of a batch: its time step [s] and number of steps, and its body, if any:
     its stroke (jellywarp.stroke), the body frame's origin in the box [m], its initial velocity
-    [m/s], whether the grid follows it, whether the eqs. 10-12 force drives it, c of eq. 12."""
+    [m/s], whether the grid follows it, whether the eqs. 10-12 force drives it, c of eq. 12,
+    whether its pressure force is the water's reaction (else the wall elements' pressure)."""
 
     dt: float
     steps: int
@@ -68,6 +69,7 @@ class Creature:
     follow: bool = False
     paper_drive: bool = False
     sound_speed: float = 1.0
+    reaction: bool = False
     info: dict = field(default_factory=dict)   # what the caller wants kept (sub-steps, ...)
 
 
@@ -190,6 +192,7 @@ class Batch:
         self.near_within = m.remap_radius * 1.01 + self.margin
         self.cutoff = max(self.reach, self.near_within)   # exact node distances within it
         self.body = body_state(self.creatures, m.rho, dev)
+        self.any_reaction = any(c.reaction for c in self.creatures)
         self.v_pressure = self.body.v_pressure
         self.wall = wall_state(B, self.mw, dev)
         self.active = wp.zeros((B, N), **i32)
@@ -291,8 +294,13 @@ class Batch:
         clock = self._solve(clock)
         if self.has_body:
             self._launch(KB.wall_pressure_force, (B, self.mw),
-                         [self.wall, self.sol_a, self.sol_b, self.stroke, self.step_count, st,
-                          self.acc])
+                         [self.wall, self.sol_a, self.sol_b, self.stroke, self.step_count,
+                          self.body, st, self.acc])
+            if self.any_reaction:
+                self._launch(KB.reaction_force, (B, N),
+                             m.operator_args() + [self.cut, m.n0, self.sol_a, self.sol_b,
+                                                  self.active, self.distance, self.reach,
+                                                  m.cell_area, self.body, st, self.acc])
             self._launch(KB.implicit_body_velocity, B, [self.acc, self.body, self.dt, st,
                                                         self.fault, self.fault_value])
         self._launch(K.combine_pressure, (B, N), [self.sol_a, self.sol_b, self.v_pressure, st,

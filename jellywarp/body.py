@@ -28,6 +28,7 @@ def body_state(creatures: list, rho: float, device) -> "KB.Body":
     body.mass = wp.array(np.array([rho * c.stroke.area for c in creatures]), **f64)
     body.follow = flags("follow")
     body.paper_drive = flags("paper_drive")
+    body.reaction = flags("reaction")
     body.sound_speed = wp.array(np.array([c.sound_speed for c in creatures], dtype=np.float64),
                                 **f64)
     body.v_implicit = wp.zeros(n, **f64)

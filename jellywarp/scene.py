@@ -141,6 +141,11 @@ class Bell:
                       "in the bell's velocity, with the added mass) or paper (eqs. 10-12, "
                       "explicit)", choices=("implicit", "paper"))
     sound_speed: float = _key(1.0, "c of eq. 12's artificial viscosity [m/s]", lo=0.0)
+    pressure_force: str = _key("wall", "the pressure force of the implicit drive: wall (the "
+                               "pressure interpolated to the wall elements, -P n ds) or "
+                               "reaction (minus the momentum the projection gives the water "
+                               "through the body's cut pairs: Newton's third law, exactly)",
+                               choices=("wall", "reaction"))
     wall_tangential: str = _key("discard", "the tangential velocity of the wall samples that "
                                 "carry no-slip into the remap: discard (the paper's: only the "
                                 "normal deformation velocity, the re-inserted nodes' sliding "

@@ -68,7 +68,8 @@ def bell_creature(scene: Scene) -> Creature:
     if bell.kinematics == "file":
         info["area_correction"] = kinematics.area_correction
     return Creature(dt, steps, table, origin=tuple(bell.position), follow=bell.follow,
-                    paper_drive=bell.drive == "paper", sound_speed=bell.sound_speed, info=info)
+                    paper_drive=bell.drive == "paper", sound_speed=bell.sound_speed,
+                    reaction=bell.pressure_force == "reaction", info=info)
 
 
 def steadiness(per_cycle, window: int = 5) -> dict:

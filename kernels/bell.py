@@ -66,6 +66,7 @@ class Body:
     mass: wp.array(dtype=wp.float64)         # area times rho [kg/m]
     follow: wp.array(dtype=wp.int32)         # 1: the grid follows it by whole rows
     paper_drive: wp.array(dtype=wp.int32)    # 1: driven by the eqs. 10-12 force, explicitly
+    reaction: wp.array(dtype=wp.int32)       # 1: its pressure force is the water's reaction
     sound_speed: wp.array(dtype=wp.float64)  # c of eq. 12 [m/s]
     v_implicit: wp.array(dtype=wp.float64)   # this step: the implicit velocity [m/s]
     v_pressure: wp.array(dtype=wp.float64)   # this step: the velocity the pressure is taken at
@@ -288,10 +289,11 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
 @wp.kernel
 def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
                         p_b: wp.array2d(dtype=wp.float64), stroke: Stroke,
-                        step: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
-                        acc: wp.array2d(dtype=wp.float64)):
+                        step: wp.array(dtype=wp.int32), body: Body,
+                        status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
     """P_a and P_b carried to wall element e (P_e = sum_i psi_ie P_i), and the y force
-    -P_e n_y ds_e [N/m] of each summed over creature b's wall."""
+    -P_e n_y ds_e [N/m] of each summed over creature b's wall (unless its force is the
+    water's reaction, ``reaction_force``)."""
     b, e = wp.tid()
     if status[b] != RUNNING:
         return
@@ -306,9 +308,43 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
         pb += wall.psi[b, e, s] * p_b[b, i]
     wall.p_a[b, e] = pa
     wall.p_b[b, e] = pb
+    if body.reaction[b] == 1:
+        return
     lift = -stroke.wall_n[b, row, e][1] * stroke.wall_ds[b, row, e]
     wp.atomic_add(acc, b, ACC_FORCE_A, pa * lift)
     wp.atomic_add(acc, b, ACC_FORCE_B, pb * lift)
+
+
+@wp.kernel
+def reaction_force(x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64),
+                   nbr: wp.array2d(dtype=wp.int32), count: wp.array(dtype=wp.int32),
+                   cut: wp.array3d(dtype=wp.uint8), n0: wp.array(dtype=wp.float64),
+                   p_a: wp.array2d(dtype=wp.float64), p_b: wp.array2d(dtype=wp.float64),
+                   active: wp.array2d(dtype=wp.int32), distance: wp.array2d(dtype=wp.float64),
+                   reach: wp.float64, cell_area: wp.float64, body: Body,
+                   status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
+    """The y pressure force on the body [N/m] as the water's reaction (Newton's third law):
+    minus the momentum per unit time the projection (eqs. 4, 8) gives the water through the
+    body's cut pairs. With a_i = sum_j kept (x_j - x_i) / |x_j - x_i|^2 w_ij, the projection
+    gives the water sum_i -A <grad P>_i = -A d/n0 sum_i sum_j (P_j - P_i) (...) = 2 A d/n0
+    sum_i P_i a_i (each kept pair counted from both ends, A the cell area); a_i is zero but
+    for nodes whose stencil the body cuts, and sums to zero over them (a constant pressure
+    pushes nothing). So F = -2 A d/n0 sum_i P_i a_i.y, summed over the water nodes within
+    ``reach`` of the contour, for P_a (ACC_FORCE_A) and P_b (ACC_FORCE_B)."""
+    b, i = wp.tid()
+    if status[b] != RUNNING or body.reaction[b] == 0:
+        return
+    if active[b, i] == 0 or distance[b, i] > reach:
+        return
+    a = ZERO
+    for k in range(count[i]):
+        if cut[b, i, k] == wp.uint8(0):
+            r = x[nbr[i, k]] - x[i]
+            d2 = wp.dot(r, r)
+            a += r[1] / d2 * weight(wp.sqrt(d2), re[i])
+    f = -TWO * TWO * cell_area * a / n0[i]    # -2 A d / n0 a_y, d = 2
+    wp.atomic_add(acc, b, ACC_FORCE_A, f * p_a[b, i])
+    wp.atomic_add(acc, b, ACC_FORCE_B, f * p_b[b, i])
 
 
 @wp.kernel

@@ -14,12 +14,12 @@ SCENES = Path(__file__).resolve().parent.parent / "scenes"
 R, BOX = 0.025, 0.2
 
 
-def _cylinder(n, device="cpu", dt=1e-3, v0=0.0, steps=1):
+def _cylinder(n, device="cpu", dt=1e-3, v0=0.0, steps=1, reaction=False, sets=()):
     """A rigid cylinder of radius R in the middle of still water, n x n nodes."""
-    scene = load_scene(SCENES / "still_water.toml", [f"domain.resolution=[{n},{n}]"])
+    scene = load_scene(SCENES / "still_water.toml", [f"domain.resolution=[{n},{n}]", *sets])
     h = BOX / n
     body = Creature(dt, steps, strokes.rigid(strokes.circle(R, 64), 0.5 * h), origin=(0.1, 0.1),
-                    v0=v0)
+                    v0=v0, reaction=reaction)
     return Batch(scene, [body], device)
 
 
@@ -54,6 +54,38 @@ def test_cylinder_added_mass_in_a_box(device):
     rest.predictor()
     rest.pressure()
     assert rest.body.v_implicit.numpy()[0] == 0.0 and not rest.p_next.numpy().any()
+
+
+def test_the_reaction_force_balances_the_waters_pressure_momentum(device):
+    """bell.pressure_force = reaction: in a box periodic both ways (nothing else pushes), what
+    the projection gives the water and what the pressure gives the struck cylinder sum to zero
+    to round-off, where the wall elements' force leaves a remainder. It sees a larger body than
+    the wall force: the added mass rho pi R^2 x 1.103 (the confinement of a walled box) is
+    +13.2% at 50 x 50 (the wall force: +2.1%) and +6.5% at 100 x 100 (+1.1%): first order in
+    h, as if the radius were about 0.4 h larger."""
+    def momenta(reaction, periodic=True):
+        sets = ["domain.periodic=[true,true]"] if periodic else []
+        batch = _cylinder(50, device, v0=0.01, reaction=reaction, sets=sets)
+        batch.placement()
+        batch.predictor()
+        batch.pressure()
+        batch.projection()
+        active = batch.active.numpy()[0]
+        area = float(batch.model.cell_area) * batch.model.rho
+        n = batch.N
+        water = area * np.sum((batch.u_proj.numpy()[0, :n, 1] - batch.u_star.numpy()[0, :n, 1])
+                              * active)
+        body = float(batch.body.mass.numpy()[0]) * (float(batch.body.v_implicit.numpy()[0])
+                                                    - 0.01)
+        return water, body, float(batch.body.added_mass.numpy()[0])
+
+    water, body, _ = momenta(True)
+    assert abs(body) > 1e-4 and abs(water + body) < 1e-12 * abs(body)
+    water, body, _ = momenta(False)
+    assert abs(water + body) > 1e-3 * abs(body)
+    added = momenta(True, periodic=False)[2]
+    expected = 1000.0 * np.pi * R**2 * strokes.confinement_factor(R, BOX)
+    assert 1.08 < added / expected < 1.18
 
 
 def test_body_nodes_and_pairs(device):
