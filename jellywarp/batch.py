@@ -258,8 +258,9 @@ class Batch:
                                             self.distance, self.active, st, self.cut])
         self._launch(KB.wall_stencil, (B, self.mw),
                      [m.node_hash.id, m.grid_points, m.x, self.active, self.contour, self.stroke,
-                      self.step_count, self.body, float(m.re_base), st, self.wall, self.fault,
-                      self.fault_value])
+                      self.step_count, self.body, float(m.re_base),
+                      int(self.scene.method.wall_interpolation == "linear"), st, self.wall,
+                      self.fault, self.fault_value])
         self._launch(K.pressure_matrix, (B, N),
                      m.operator_args() + [self.cut, m.n0, m.lam, m.row_start, m.pair_slot,
                                           m.diag_slot, m.pattern.level, self.active, st,

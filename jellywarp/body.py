@@ -44,6 +44,7 @@ def wall_state(creatures: int, capacity: int, device) -> "KB.Wall":
     wall = KB.Wall()
     wall.index = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.int32, device=device)
     wall.psi = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.float64, device=device)
+    wall.psi_force = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.float64, device=device)
     wall.count = wp.zeros(shape, dtype=wp.int32, device=device)
     wall.p_a = wp.zeros(shape, dtype=wp.float64, device=device)
     wall.p_b = wp.zeros(shape, dtype=wp.float64, device=device)

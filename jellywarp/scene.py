@@ -70,6 +70,11 @@ class Method:
     remap_radius: float = _key(2.1, "radius of the remap weights [node spacings]", lo=1.2, hi=5.0)
     max_radius_ratio: float = _key(1.5, "largest r_e over the base r_e when a node has few "
                                    "neighbours", lo=1.0, hi=3.0)
+    wall_interpolation: str = _key("shepard", "how the wall elements carry node values to the "
+                                   "wall (the pressure that pushes the bell, the velocity of "
+                                   "its flux): shepard (normalised eq. 2 weights over the water "
+                                   "nodes that see it) or linear (moving least squares, exact "
+                                   "for linear fields)", choices=("shepard", "linear"))
     inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
                                 "like the nodes under it [node spacings] (MPS operators are "
                                 "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)

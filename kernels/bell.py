@@ -80,6 +80,7 @@ class Wall:
 
     index: wp.array3d(dtype=wp.int32)        # (B, Mw, S) stencil nodes
     psi: wp.array3d(dtype=wp.float64)        # (B, Mw, S) their weights, summing to one
+    psi_force: wp.array3d(dtype=wp.float64)  # (B, Mw, S) the weights that carry the pressure
     count: wp.array2d(dtype=wp.int32)        # (B, Mw) stencil sizes (0 for unused elements)
     p_a: wp.array2d(dtype=wp.float64)        # (B, Mw) P_a at the element [Pa]
     p_b: wp.array2d(dtype=wp.float64)        # (B, Mw) P_b at the element [Pa s/m]
@@ -204,12 +205,12 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
                  x: wp.array(dtype=wp.vec2d), active: wp.array2d(dtype=wp.int32),
                  contour: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
                  step: wp.array(dtype=wp.int32), body: Body, radius: wp.float64,
-                 status: wp.array(dtype=wp.int32), wall: Wall, fault: wp.array(dtype=wp.int32),
-                 fault_value: wp.array(dtype=wp.float64)):
+                 linear: int, status: wp.array(dtype=wp.int32), wall: Wall,
+                 fault: wp.array(dtype=wp.int32), fault_value: wp.array(dtype=wp.float64)):
     """Interpolation stencil of creature b's wall element e (on the contour, outward normal
     n_e): the water nodes i within ``radius`` [m] that see it from the water side (the segment
     from x_i to x_e + 1e-6 radius n_e crosses no edge), weighted by eq. 2 and normalised to sum
-    to one. An element that sees no water node is a fault (the body is too close to a wall or
+    to one (Shepard); with ``linear`` = 1, made linearly exact (``linear_weights``). An element that sees no water node is a fault (the body is too close to a wall or
     thinner than the node spacing).
 
     The same weights psi_ie carry node pressures to the wall (P_e = sum_i psi_ie P_i) and wall
@@ -246,9 +247,35 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
                         n += 1
     for s in range(n):
         wall.psi[b, e, s] = wall.psi[b, e, s] / total
+        wall.psi_force[b, e, s] = wall.psi[b, e, s]
     wall.count[b, e] = n
     if n == 0:
         flag(fault, fault_value, b, FAULT_STENCIL, wp.float64(e))
+    if linear == 1 and n >= 3:
+        linear_weights(x, xe, radius, wall, b, e, n)
+
+
+@wp.func
+def linear_weights(x: wp.array(dtype=wp.vec2d), xe: wp.vec2d, radius: wp.float64, wall: Wall,
+                   b: int, e: int, n: int):
+    """Wall element e's Shepard weights w_i (summing to one) made linear moving least squares
+    ones for the pressure that pushes the body (``psi_force``), psi_i = w_i [1 0 0] M^-1 [1, dx_i, dy_i], M = sum_i w_i p_i p_i^T with
+    p_i = [1, dx_i, dy_i] / radius, dx = x_i - x_e: sum_i psi_i f_i is then exact for linear
+    f, so a field is extrapolated to the wall instead of averaged at the stencil's centroid,
+    some 0.8 h into the water (an O(h) bias). A stencil too flat for M (|det M| < 1e-9) keeps
+    its Shepard weights."""
+    m = wp.mat33d()
+    for s in range(n):
+        d = (x[wall.index[b, e, s]] - xe) / radius
+        p = wp.vec3d(ONE, d[0], d[1])
+        m += wp.outer(p, p) * wall.psi[b, e, s]
+    if wp.abs(wp.determinant(m)) < wp.float64(1.0e-9):
+        return
+    row = wp.inverse(m)
+    c = wp.vec3d(row[0, 0], row[0, 1], row[0, 2])
+    for s in range(n):
+        d = (x[wall.index[b, e, s]] - xe) / radius
+        wall.psi_force[b, e, s] = wall.psi[b, e, s] * wp.dot(c, wp.vec3d(ONE, d[0], d[1]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -304,8 +331,8 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
     pb = ZERO
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
-        pa += wall.psi[b, e, s] * p_a[b, i]
-        pb += wall.psi[b, e, s] * p_b[b, i]
+        pa += wall.psi_force[b, e, s] * p_a[b, i]
+        pb += wall.psi_force[b, e, s] * p_b[b, i]
     wall.p_a[b, e] = pa
     wall.p_b[b, e] = pb
     if body.reaction[b] == 1:

@@ -155,7 +155,7 @@ def _cylinder_wall(device, h=0.2 / 50):
     fault = wp.zeros(1, dtype=wp.int32, device=device)
     fault_value = wp.zeros(1, dtype=wp.float64, device=device)
     wp.launch(KB.wall_stencil, (1, mw), [grid.id, gp, x, active, contour, stroke, step, body,
-                                         2.1 * h, status, wall, fault, fault_value],
+                                         2.1 * h, 0, status, wall, fault, fault_value],
               device=device)
     return dict(table=tables[0], stroke=stroke, body=body, step=step, pts=pts, x=x,
                 active=active, wall=wall, fault=fault, status=status, h=h, mw=mw,
@@ -196,7 +196,7 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     acc = wp.zeros((1, K.NUM_ACC), dtype=wp.float64, device=device)
     p = wp.array(pressure[None], dtype=wp.float64, device=device)
     wp.launch(KB.wall_pressure_force, (1, c["mw"]), [wall, p, p, c["stroke"], c["step"],
-                                                     c["status"], acc], device=device)
+                                                     c["body"], c["status"], acc], device=device)
     lhs = np.dot(pressure[:n], rhs_b.numpy()[0, :n]) * h * h * dt / rho
     force_b = acc.numpy()[0, K.ACC_FORCE_B]
     assert abs(lhs - force_b) < 1e-12 * np.abs(wall.p_b.numpy()[0] * table.wall_ds[0]).sum()
@@ -205,7 +205,7 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     assert abs(total - flux.sum()) < 1e-12 * np.abs(flux).sum()
     ones = wp.array(np.ones((1, n + 1)), dtype=wp.float64, device=device)
     wp.launch(KB.wall_pressure_force, (1, c["mw"]), [wall, ones, ones, c["stroke"], c["step"],
-                                                     c["status"], acc], device=device)
+                                                     c["body"], c["status"], acc], device=device)
     np.testing.assert_allclose(wall.p_a.numpy()[0, :m], 1.0, rtol=1e-13)
 
 
@@ -230,7 +230,7 @@ def test_a_wall_element_that_sees_no_water_is_a_fault_of_its_creature_alone(devi
     fault = wp.zeros(2, dtype=wp.int32, device=device)
     fault_value = wp.zeros(2, dtype=wp.float64, device=device)
     wp.launch(KB.wall_stencil, (2, mw), [grid.id, gp, x, active, contour, stroke, step, body,
-                                         2.1 * h, wp.zeros(2, dtype=wp.int32, device=device),
+                                         2.1 * h, 0, wp.zeros(2, dtype=wp.int32, device=device),
                                          wall, fault, fault_value], device=device)
     assert list(fault.numpy()) == [0, K.FAULT_STENCIL]
 

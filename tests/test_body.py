@@ -88,16 +88,20 @@ def test_the_reaction_force_balances_the_waters_pressure_momentum(device):
     assert 1.08 < added / expected < 1.18
 
 
-def test_body_nodes_and_pairs(device):
-    """Nodes under or within 0.3 h of the cylinder are inactive; every pair of an inactive node,
-    and every pair of an active node to an inactive one, is cut."""
-    batch = _cylinder(50, device)
+@pytest.mark.parametrize("band", [0.3, 0.6])
+def test_body_nodes_and_pairs(device, band):
+    """Nodes under or within method.inactive_band (0.3 h by default) of the cylinder are
+    inactive; every pair of an inactive node, and every pair of an active node to an inactive
+    one, is cut."""
+    batch = _cylinder(50, device, sets=[f"method.inactive_band={band}"])
     batch.placement()
     m = batch.model
     x = m.nodes
     r = np.linalg.norm(x - 0.1, axis=1)
     act = batch.active_nodes(0)
-    assert not act[r < R].any() and act[r > R + 0.3 * m.h + 1e-4].all()
+    assert not act[r < R].any() and act[r > R + band * m.h + 1e-4].all()
+    # the polygon's edges lie within 2e-4 m inside the circle: nodes nearer than the band are out
+    assert not act[(r > R) & (r < R + band * m.h - 2e-4)].any()
     nbr, count, cut = m.nbr.numpy(), m.count.numpy(), batch.cut.numpy()[0]
     for i in range(batch.N):
         js = nbr[i, : count[i]]

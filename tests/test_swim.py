@@ -91,8 +91,8 @@ def _paper_force(batch, p, u):
     pressure = wp.array(ext[None], dtype=wp.float64, device=dev)
     batch.acc.zero_()
     wp.launch(KB.wall_pressure_force, (1, batch.mw),
-              [batch.wall, pressure, pressure, batch.stroke, batch.step_count, batch.status,
-               batch.acc], device=dev)
+              [batch.wall, pressure, pressure, batch.stroke, batch.step_count, batch.body,
+               batch.status, batch.acc], device=dev)
     force_wall = float(batch.acc.numpy()[0, K.ACC_FORCE_A])
     wp.launch(KB.paper_wall_force, (1, batch.mw),
               [batch.wall, m.x, wp.array(u[None], dtype=wp.vec2d, device=dev), pressure,
