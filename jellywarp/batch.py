@@ -344,9 +344,10 @@ class Batch:
             self._launch(KB.reflect_off_contour, (B, N),
                          [self.x_moved, self.u_moved, self.contour_next, self.box_next, stroke,
                           self.step_count, body, st, self.acc])
-            self._launch(KB.wall_samples, (B, self.mw), [stroke, self.step_count, body, N + G,
-                                                          1e-6 * m.h, st, self.x_moved,
-                                                          self.u_moved])
+            self._launch(KB.wall_samples, (B, self.mw),
+                         [stroke, self.step_count, body, N + G, 1e-6 * m.h,
+                          int(self.scene.method.body_wall == "slip"), st, self.x_moved,
+                          self.u_moved])
         self._launch(K.ghost_positions, (B, G), [self.x_moved, m.ghost_src, m.ghost_mirror,
                                                  m.ghost_offset, N, st])
         self._launch(K.ghost_vectors, (B, G), [self.u_moved, m.ghost_src, m.ghost_scale,

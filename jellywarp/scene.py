@@ -75,6 +75,10 @@ class Method:
                                    "its flux): shepard (normalised eq. 2 weights over the water "
                                    "nodes that see it) or linear (moving least squares, exact "
                                    "for linear fields)", choices=("shepard", "linear"))
+    body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
+                          "samples of the wall's velocity) or slip (no samples: only the normal "
+                          "velocity is held, by the pressure's wall flux)",
+                          choices=("no_slip", "slip"))
     inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
                                 "like the nodes under it [node spacings] (MPS operators are "
                                 "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)

@@ -548,7 +548,7 @@ def reflect_off_contour(x: wp.array2d(dtype=wp.vec2d), u: wp.array2d(dtype=wp.ve
 
 @wp.kernel
 def wall_samples(stroke: Stroke, step: wp.array(dtype=wp.int32), body: Body, first: int,
-                 nudge: wp.float64, status: wp.array(dtype=wp.int32),
+                 nudge: wp.float64, slip: int, status: wp.array(dtype=wp.int32),
                  x: wp.array2d(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d)):
     """The moved body's wall elements as samples of the wall's velocity for the remap
     (no-slip): slot first + e holds element e of the next stroke row at the body's new place,
@@ -557,12 +557,14 @@ def wall_samples(stroke: Stroke, step: wp.array(dtype=wp.int32), body: Body, fir
     A sample sits ``nudge`` [m] (a millionth of a spacing) off its edge into the water: exactly
     on the edge, whether the remap's crossing test hides it from the nodes beside it would be
     decided by the last bit of its position (it was, before: about half of them were hidden
-    at random, and 1e-17 m changed the remapped velocity by 2e-3 m/s beside the bell)."""
+    at random, and 1e-17 m changed the remapped velocity by 2e-3 m/s beside the bell).
+    With ``slip`` = 1 every slot is hidden: the wall holds no tangential velocity (free slip;
+    its normal velocity is the pressure's wall flux)."""
     b, e = wp.tid()
     if status[b] != RUNNING:
         return
     row = stroke_row(stroke, step, b, 1)
-    if e < stroke.wall_count[b, row]:
+    if slip == 0 and e < stroke.wall_count[b, row]:
         x[b, first + e] = (stroke.wall_x[b, row, e] + place_of(body, b)
                            + stroke.wall_n[b, row, e] * nudge)
         u[b, first + e] = stroke.wall_v[b, row, e] + wp.vec2d(ZERO, body.v[b])

@@ -139,3 +139,24 @@ def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still(device):
     for _ in range(10):
         batch.step()
     assert abs(_records(batch)[-1, len(FIELDS)]) < 1e-6 and np.abs(batch.velocity(0)).max() < 1e-6
+
+
+@pytest.mark.parametrize("wall", ["no_slip", "slip"])
+def test_wall_samples_carry_the_wall_velocity_unless_the_wall_slips(device, wall):
+    """method.body_wall: no_slip puts one remap sample of the wall's velocity at each wall
+    element (here the struck cylinder's V, e_y); slip puts none."""
+    batch = _cylinder(50, device, v0=0.01, sets=[f"method.body_wall={wall}"])
+    for phase in (batch.placement, batch.predictor, batch.pressure, batch.projection,
+                  batch.move):
+        phase()
+    first = batch.N + batch.G
+    x = batch.x_moved.numpy()[0, first:]
+    u = batch.u_moved.numpy()[0, first:]
+    count = batch.tables[0].wall_count[0]
+    if wall == "slip":
+        assert (x > 1e8).all()
+    else:
+        r = np.linalg.norm(x[:count] - (0.1, 0.1 + float(batch.body.y.numpy()[0])), axis=1)
+        assert np.abs(r - R).max() < 2e-4 and (x[count:] > 1e8).all()
+        np.testing.assert_allclose(u[:count, 1], float(batch.body.v.numpy()[0]), rtol=1e-12)
+        np.testing.assert_allclose(u[:count, 0], 0.0, atol=1e-15)
