@@ -60,8 +60,9 @@ class RunSummary:
                     f"{s['energy_loss']:.4g} J/m"]
             if math.isfinite(s["steady_change"]):
                 n = len(s["distance_per_cycle"])
-                out.append(f"bell: mean of cycles {n - 4}-{n} {1e3 * s['steady_distance_per_cycle']:.3f}"
-                           f" mm per cycle, {100 * s['steady_change']:+.1f}% from cycles "
+                mean = 1e3 * s["steady_distance_per_cycle"]
+                out.append(f"bell: mean of cycles {n - 4}-{n} {mean:.3f} mm per cycle, "
+                           f"{100 * s['steady_change']:+.1f}% from cycles "
                            f"{n - 9}-{n - 5} (steady within 3%: "
                            f"{'yes' if abs(s['steady_change']) <= 0.03 else 'no'})")
             if "area_correction" in s:
@@ -117,13 +118,23 @@ def step_count(scene: Scene, dt: float) -> tuple[int, float]:
     return max(1, math.ceil(scene.time.end / dt - 1e-6)), dt
 
 
+MAX_STEPS = 2**31 - 1   # the device's step counters are int32
+
+
 def creature_of(scene: Scene) -> Creature:
-    """The creature a scene describes: its bell (jellywarp.swim), or the fluid alone."""
+    """The creature a scene describes: its bell (jellywarp.swim), or the fluid alone. A run of
+    more steps than the device counts is refused."""
     if scene.bell is not None:
         from jellywarp.swim import bell_creature
-        return bell_creature(scene)
-    steps, dt = step_count(scene, time_step(scene))
-    return Creature(dt, steps)
+        creature = bell_creature(scene)
+    else:
+        steps, dt = step_count(scene, time_step(scene))
+        creature = Creature(dt, steps)
+    if creature.steps > MAX_STEPS:
+        raise SceneError(f"time.end = {scene.time.end:g} s takes {creature.steps:.3g} steps of "
+                         f"{creature.dt:.3g} s: at most {MAX_STEPS} (a step is at most one "
+                         "output.frame_interval long)")
+    return creature
 
 
 def check_batch(scenes: list) -> None:

@@ -493,7 +493,7 @@ def _check_reference(scene: Scene) -> None:
 def _check_bell(scene: Scene) -> None:
     """The bell can exist, its control points pair up, and it fits the box with room to move."""
     from jellywarp.bell import BellError, BellKinematics, BellShape, rest_contour, self_intersects
-    b, d = scene.bell, scene.domain
+    b = scene.bell
     if b.kinematics == "file":
         _check_replay(scene)
         return

@@ -210,12 +210,14 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     """Interpolation stencil of creature b's wall element e (on the contour, outward normal
     n_e): the water nodes i within ``radius`` [m] that see it from the water side (the segment
     from x_i to x_e + 1e-6 radius n_e crosses no edge), weighted by eq. 2 and normalised to sum
-    to one (Shepard); with ``linear`` = 1, made linearly exact (``linear_weights``). An element that sees no water node is a fault (the body is too close to a wall or
-    thinner than the node spacing).
+    to one (Shepard); with ``linear`` = 1, the pressure's made linearly exact
+    (``linear_weights``). An element that sees no water node is a fault (the body is too close
+    to a wall or thinner than the node spacing).
 
-    The same weights psi_ie carry node pressures to the wall (P_e = sum_i psi_ie P_i) and wall
-    fluxes to the nodes (their adjoint), so the pressure's work on the bell and the volume the
-    bell displaces are one and the same sum (see wall_source and wall_pressure_force).
+    By default the same weights psi_ie carry node pressures to the wall (P_e = sum_i psi_ie P_i)
+    and wall fluxes to the nodes (their adjoint), so the pressure's work on the bell and the
+    volume the bell displaces are one and the same sum (see wall_source and
+    wall_pressure_force); the linear pressure weights give that up.
     """
     b, e = wp.tid()
     if status[b] != RUNNING:
@@ -259,11 +261,11 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
 def linear_weights(x: wp.array(dtype=wp.vec2d), xe: wp.vec2d, radius: wp.float64, wall: Wall,
                    b: int, e: int, n: int):
     """Wall element e's Shepard weights w_i (summing to one) made linear moving least squares
-    ones for the pressure that pushes the body (``psi_force``), psi_i = w_i [1 0 0] M^-1 [1, dx_i, dy_i], M = sum_i w_i p_i p_i^T with
-    p_i = [1, dx_i, dy_i] / radius, dx = x_i - x_e: sum_i psi_i f_i is then exact for linear
-    f, so a field is extrapolated to the wall instead of averaged at the stencil's centroid,
-    some 0.8 h into the water (an O(h) bias). A stencil too flat for M (|det M| < 1e-9) keeps
-    its Shepard weights."""
+    ones for the pressure that pushes the body (``psi_force``): psi_i = w_i [1 0 0] M^-1 p_i,
+    M = sum_i w_i p_i p_i^T, p_i = [1, dx_i, dy_i] / radius, dx = x_i - x_e. Then
+    sum_i psi_i f_i is exact for linear f: the pressure is extrapolated to the wall instead of
+    averaged at the stencil's centroid, some 0.8 h into the water (an O(h) bias). A stencil
+    too flat for M (|det M| < 1e-9) keeps its Shepard weights."""
     m = wp.mat33d()
     for s in range(n):
         d = (x[wall.index[b, e, s]] - xe) / radius

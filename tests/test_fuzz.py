@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from jellywarp.cli import main
 from jellywarp.scene import Scene, SceneError, _section_type, check_scene, time_step
-from jellywarp.run import creature_of
+from jellywarp.run import creature_of, step_count
 
 ROOT = Path(__file__).resolve().parent.parent
 BASES = {p.stem: tomllib.loads(p.read_text()) for p in sorted((ROOT / "scenes").glob("*.toml"))}
@@ -288,8 +288,10 @@ def valid_scene(draw):
         return None
     steps = draw(st.integers(1, 6))
     dt = creature.dt if scene.bell else time_step(scene)
-    t["end"] = steps * dt * (1 + 1e-9)
     tree["output"]["frame_interval"] = draw(st.sampled_from([dt, 2 * dt, 1e9]))
+    if not scene.bell:   # a step is at most one frame interval
+        dt = step_count(check_scene(tree), dt)[1]
+    t["end"] = steps * dt * (1 + 1e-9)
     return tree
 
 

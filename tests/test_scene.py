@@ -144,3 +144,13 @@ def test_an_automatic_step_is_at_most_one_frame_interval():
     assert time_step(scene) > 1e6
     steps, dt = step_count(scene, time_step(scene))
     assert dt == pytest.approx(1e-3) and steps == 4
+
+
+def test_a_run_longer_than_the_step_counter_is_refused():
+    """A step is at most one frame interval, and the device counts steps in int32: a run that
+    needs more steps is refused before any work, naming time.end (found by the fuzz test)."""
+    from jellywarp.run import MAX_STEPS, creature_of
+    scene = load_scene(SCENES / "cavity.toml", ["time.end=1e12", "output.frame_interval=1e-3"])
+    with pytest.raises(SceneError, match="time.end = 1e\\+12 s takes .* at most"):
+        creature_of(scene)
+    assert creature_of(load_scene(SCENES / "cavity.toml")).steps < MAX_STEPS

@@ -73,9 +73,9 @@ def test_no_particle_ends_inside_the_bell_at_cfl_about_one(steps, reflected):
         assert summary.swim["particles_reflected"] == 0
 
 
-def _placed_cylinder(n, centre, device, radius=0.025):
+def _placed_cylinder(n, centre, device, radius=0.025, sets=()):
     """A rigid cylinder in still water, n x n nodes, its wall stencils placed."""
-    scene = load_scene(SCENES / "still_water.toml", [f"domain.resolution=[{n}, {n}]"])
+    scene = load_scene(SCENES / "still_water.toml", [f"domain.resolution=[{n}, {n}]", *sets])
     body = Creature(1.0, 1, strokes.rigid(strokes.circle(radius, 64), 0.5 * 0.2 / n),
                     origin=centre)
     batch = Batch(scene, [body], device)
@@ -150,6 +150,29 @@ def test_the_paper_force_matches_a_numpy_transcription_and_archimedes(centre, de
     assert fp == pytest.approx(archimedes, rel=0.15)
     assert force_wall == pytest.approx(archimedes, rel=0.15)
     assert abs(_paper_force(batch, np.full(batch.N, 100.0), still)[0]) < 1e-9
+
+
+@pytest.mark.parametrize("n", [50, 100])
+def test_linear_wall_weights_push_with_archimedes(n, device):
+    """method.wall_interpolation = linear: the wall elements' moving-least-squares weights are
+    exact for a linear pressure, so a hydrostatic one pushes the cylinder with rho g pi R^2 to
+    the polygon's error (measured -0.16% at 50 x 50, +0.19% and -0.16% at 100 x 100 on and
+    off the lattice's symmetry; the Shepard weights: +12.9% and +6.7%), and a uniform one with
+    nothing; the flux keeps the Shepard weights."""
+    radius = 0.025
+    archimedes = 1000.0 * 9.81 * np.pi * radius**2
+    for centre in ((0.1, 0.1), (0.1013, 0.1031)):
+        batch = _placed_cylinder(n, centre, device, radius, ["method.wall_interpolation=linear"])
+        hydrostatic = -1000.0 * 9.81 * batch.model.nodes[:, 1]
+        still = np.zeros((batch.N + batch.G, 2))
+        force_wall = _paper_force(batch, hydrostatic, still)[2]
+        assert force_wall == pytest.approx(archimedes, rel=0.005)
+        assert abs(_paper_force(batch, np.full(batch.N, 100.0), still)[2]) < 1e-9
+        count = batch.wall.count.numpy()[0]
+        psi = batch.wall.psi.numpy()[0]
+        used = count > 0
+        np.testing.assert_allclose([psi[e, :count[e]].sum() for e in np.flatnonzero(used)], 1.0)
+        assert (psi >= 0).all()   # the flux's weights stay Shepard's
 
 
 @pytest.mark.parametrize("case,overrides,substeps", [

@@ -15,7 +15,6 @@ step's phases one by one and adds up what each changes over each cycle:
 """
 import argparse
 
-import numpy as np
 import warp as wp
 
 from jellywarp.batch import Batch
