@@ -70,11 +70,12 @@ class Method:
     remap_radius: float = _key(2.1, "radius of the remap weights [node spacings]", lo=1.2, hi=5.0)
     max_radius_ratio: float = _key(1.5, "largest r_e over the base r_e when a node has few "
                                    "neighbours", lo=1.0, hi=3.0)
-    wall_interpolation: str = _key("shepard", "how the wall elements carry node values to the "
-                                   "wall (the pressure that pushes the bell, the velocity of "
-                                   "its flux): shepard (normalised eq. 2 weights over the water "
-                                   "nodes that see it) or linear (moving least squares, exact "
-                                   "for linear fields)", choices=("shepard", "linear"))
+    wall_interpolation: str = _key("shepard", "how the wall elements carry the node pressure "
+                                   "that pushes a body: shepard (normalised eq. 2 weights over "
+                                   "the water nodes that see the element, the adjoint of its "
+                                   "flux's) or linear (moving least squares, exact for linear "
+                                   "fields; the flux keeps Shepard's)",
+                                   choices=("shepard", "linear"))
     body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
                           "samples of the wall's velocity) or slip (no samples: only the normal "
                           "velocity is held, by the pressure's wall flux)",
