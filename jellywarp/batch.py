@@ -193,6 +193,9 @@ class Batch:
         self.cutoff = max(self.reach, self.near_within)   # exact node distances within it
         self.body = body_state(self.creatures, m.rho, dev)
         self.any_reaction = any(c.reaction for c in self.creatures)
+        method = self.scene.method
+        self.linear_wall = int(method.wall_interpolation == "linear")   # kernel flags
+        self.slip_wall = int(method.body_wall == "slip")
         self.v_pressure = self.body.v_pressure
         self.wall = wall_state(B, self.mw, dev)
         self.active = wp.zeros((B, N), **i32)
@@ -258,9 +261,8 @@ class Batch:
                                             self.distance, self.active, st, self.cut])
         self._launch(KB.wall_stencil, (B, self.mw),
                      [m.node_hash.id, m.grid_points, m.x, self.active, self.contour, self.stroke,
-                      self.step_count, self.body, float(m.re_base),
-                      int(self.scene.method.wall_interpolation == "linear"), st, self.wall,
-                      self.fault, self.fault_value])
+                      self.step_count, self.body, float(m.re_base), self.linear_wall, st,
+                      self.wall, self.fault, self.fault_value])
         self._launch(K.pressure_matrix, (B, N),
                      m.operator_args() + [self.cut, m.n0, m.lam, m.row_start, m.pair_slot,
                                           m.diag_slot, m.pattern.level, self.active, st,
@@ -345,9 +347,8 @@ class Batch:
                          [self.x_moved, self.u_moved, self.contour_next, self.box_next, stroke,
                           self.step_count, body, st, self.acc])
             self._launch(KB.wall_samples, (B, self.mw),
-                         [stroke, self.step_count, body, N + G, 1e-6 * m.h,
-                          int(self.scene.method.body_wall == "slip"), st, self.x_moved,
-                          self.u_moved])
+                         [stroke, self.step_count, body, N + G, 1e-6 * m.h, self.slip_wall,
+                          st, self.x_moved, self.u_moved])
         self._launch(K.ghost_positions, (B, G), [self.x_moved, m.ghost_src, m.ghost_mirror,
                                                  m.ghost_offset, N, st])
         self._launch(K.ghost_vectors, (B, G), [self.u_moved, m.ghost_src, m.ghost_scale,

@@ -135,7 +135,8 @@ class ReplayKinematics(Kinematics):
     def _nodes(self, phase: float) -> np.ndarray:
         if self._spline is None:
             return self.keyframes[0]
-        return self._spline(phases_from(phase, self.phases[0]))
+        first = self.phases[0]   # the spline's range is [first, first + 1)
+        return self._spline(first + (phase - first) % 1.0)
 
     def contour_at_phase(self, phase: float) -> np.ndarray:
         """(M, 2) contour [m] at the fraction ``phase`` of the cycle."""
@@ -143,11 +144,6 @@ class ReplayKinematics(Kinematics):
 
     def contour(self, t: float) -> np.ndarray:
         return self.contour_at_phase((t / self.period) % 1.0)
-
-
-def phases_from(phase: float, first: float) -> float:
-    """``phase`` taken into the spline's range [first, first + 1)."""
-    return first + (phase - first) % 1.0
 
 
 def write_npz(path, phases, contours) -> None:
