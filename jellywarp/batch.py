@@ -47,6 +47,7 @@ from jellywarp.kernels import bell as KB
 from jellywarp.kernels import fluid as K
 from jellywarp.scene import Scene
 from jellywarp.solvers import make_solver
+from jellywarp.timing import PhaseTimer
 
 FIELDS = ("time", "dt", "solver_residual", "kinetic_energy", "max_speed",
           "max_divergence_before", "max_divergence")
@@ -90,7 +91,8 @@ class Batch:
         self.creatures = list(creatures)
         self.device = wp.get_device(device)
         self.profile = profile
-        self.timings = dict.fromkeys(self.PHASES, 0.0)
+        self.timer = PhaseTimer(self.PHASES, self.device, profile)
+        self.timings = self.timer.totals
         self.setup_timings = {}
         self.solver = make_solver(scene.solver.name)   # a missing backend stops before any work
         t0 = time.perf_counter()

@@ -9,6 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from jellywarp.devices import check_device
 from jellywarp.scene import SceneError
 
 
@@ -186,26 +187,6 @@ def main(argv=None) -> int:
             return 3
         raise
     return 0
-
-
-def quiet_warp() -> None:
-    """No start-up banner or module-load lines (Warp 1.19 has config.quiet, 1.20 log_level)."""
-    import warp as wp
-    if hasattr(wp.config, "log_level"):
-        wp.config.log_level = wp.LOG_WARNING
-    else:
-        wp.config.quiet = True
-
-
-def check_device(name: str) -> None:
-    """Initialise Warp quietly and refuse a device this machine does not have."""
-    import warp as wp
-    quiet_warp()
-    wp.init()
-    if name.startswith("cuda") and name not in [str(d) for d in wp.get_cuda_devices()] + (
-            ["cuda"] if wp.is_cuda_available() else []):
-        raise SceneError(f"--device {name}: no such CUDA device here (Warp sees: "
-                         f"{', '.join(str(d) for d in wp.get_devices())})")
 
 
 def _run(args) -> int:

@@ -18,7 +18,7 @@ def evaluate_sub_batch(scene_texts: list, device: str) -> list:
     """A Ray worker's job: the scenes (TOML text) run as one batch on ``device``."""
     import tomllib
 
-    from jellywarp.cli import quiet_warp
+    from jellywarp.devices import quiet_warp
     from jellywarp.evolve import summary_terms
     from jellywarp.run import run_batch
     from jellywarp.scene import check_scene

@@ -366,7 +366,7 @@ def _warp_version() -> str:
 
 def evolve_command(args) -> int:
     """`jellywarp evolve SCENE ...` and `jellywarp evolve --resume DIR`."""
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.scene import load_scene
     if args.resume is not None:
         given = [name for name, value in (("SCENE", args.scene), ("--optimizer", args.optimizer),

@@ -54,7 +54,7 @@ def _warm_up(args, base, n: int) -> None:
 
 def convergence_report(args) -> int:
     """`jellywarp report convergence SCENE`: table, CSV and PNG of error against wall time."""
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.run import run_scene
     from jellywarp.validation import ModeAmplitude, measure
 
@@ -196,7 +196,7 @@ def swimmer_convergence(args, base) -> int:
     cycles from rest at each resolution, for the scene's settings and the paper's (Shepard
     remap, continuum lambda): observed order, extrapolated distance, each grid's departure from
     it against wall time (table, CSV, PNG)."""
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.run import run_scene
 
     sizes = _sizes(args.resolutions or "32,50,70,100")
@@ -348,7 +348,7 @@ def benchmark(args) -> int:
     launches per step, creature-cycles and particle-steps per second, peak Warp memory."""
     import warp as wp
     from jellywarp.batch import Batch
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.run import creature_of
 
     check_device(args.device)
@@ -435,7 +435,7 @@ def substeps_report(args) -> int:
     """`jellywarp report substeps SCENE`: the paper's Table 1, time steps per cycle against wall
     time and distance swum, sub-stepped as the scene asks and with one step per paper step."""
     from jellywarp.bell import kinematics_of
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.run import run_scene
     from jellywarp.swim import swim_time_step
 
@@ -505,7 +505,7 @@ def render_benchmark(args) -> int:
     the run (the bell in mid-contraction), for each samples-per-pixel count."""
     import h5py
     import warp as wp
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.mesh import bell_mesh
     from jellywarp.render import Camera, render_mesh, run_settings
 
@@ -720,7 +720,7 @@ def judge(path: Path, device: str = "cpu") -> dict:
 def stability_report(args) -> int:
     """`jellywarp report stability`: every case of the catalogue (scenes/stability/) one after
     another, its verdict against the expected one; a table (.txt, .csv) and a PNG."""
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     check_device(args.device)
     cases = stability_cases(args.scenes)
     rows = []

@@ -42,7 +42,7 @@ def sweep_scenes(scene_path, axes: list, overrides=()) -> tuple[list, list]:
 
 
 def run_sweep(args) -> int:
-    from jellywarp.cli import check_device
+    from jellywarp.devices import check_device
     from jellywarp.run import check_batch, run_batch
 
     axes = [parse_axis(a) for a in args.axes]

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from jellywarp.cli import quiet_warp
+from jellywarp.devices import quiet_warp
 
 quiet_warp()
 wp.init()

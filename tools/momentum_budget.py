@@ -18,7 +18,7 @@ import argparse
 import warp as wp
 
 from jellywarp.batch import Batch
-from jellywarp.cli import quiet_warp
+from jellywarp.devices import quiet_warp
 from jellywarp.scene import load_scene
 from jellywarp.swim import bell_creature
 
