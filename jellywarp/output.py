@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 import jellywarp
-from jellywarp.batch import BODY_FIELDS, FIELDS
+from jellywarp.records import BODY_FIELDS, FIELDS
 from jellywarp.scene import Scene, scene_to_toml
 
 STEP_FIELDS = FIELDS
@@ -23,6 +23,10 @@ BELL_STEP_FIELDS = BODY_FIELDS + ("energy_loss",)
 
 # what a run writes when it starts; everything else is written at its end
 CREATION_ATTRS = ("scene", "jellywarp_version", "warp_version", "device", "seed")
+# a creature of an evolution: its normalised fitness (attribute NORMALISED) and what it is
+# normalised by (this group's attributes), written after the run (write_normalised_fitness)
+NORMALISED = "fitness_normalised"
+NORMALISATION = "normalisation"
 
 
 class RunWriter:
@@ -80,9 +84,24 @@ class RunWriter:
             self.file["steps"][name].resize((steps,))
         for key in set(self.file.attrs) - set(CREATION_ATTRS):   # the end's results go
             del self.file.attrs[key]
+        if NORMALISATION in self.file:
+            del self.file[NORMALISATION]
         self.file.flush()
         self._pending = []
         return self
+
+    def frames_written(self) -> int:
+        """The number of frames in the file so far."""
+        return int(self.file["frames/time"].shape[0])
+
+    def records_written(self) -> int:
+        """The number of step records in the file so far (those kept for the next frame not
+        counted)."""
+        return int(self.file["steps/time"].shape[0])
+
+    def store_scene(self, scene: Scene) -> None:
+        """Replace the stored scene (a resumed run's, whose time.end may be later)."""
+        self.file.attrs["scene"] = scene_to_toml(scene)
 
     def records(self) -> np.ndarray:
         """The step records written so far (n, F), columns batch.FIELDS (+ BODY_FIELDS)."""
@@ -141,3 +160,23 @@ class RunWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def write_normalised_fitness(path, value: float, definition: str, reference: dict, weights,
+                             cycles: int, evolution: str) -> None:
+    """Add to a finished run.h5 its normalised fitness, as attribute ``fitness_normalised``
+    beside the SI ``fitness``, and group ``/normalisation`` whose attributes say what it is:
+    ``definition`` (in words), the initial creature's ``distance``, ``bending_energy`` and
+    ``energy_loss`` it divides by, the ``weights`` (w_v, w_b, w_e), the ``cycles`` those terms
+    were swum over and the ``evolution`` (evolve.h5) they come from."""
+    with h5py.File(path, "r+") as f:
+        f.attrs[NORMALISED] = value
+        if NORMALISATION in f:
+            del f[NORMALISATION]
+        group = f.create_group(NORMALISATION)
+        group.attrs["definition"] = definition
+        for name in ("distance", "bending_energy", "energy_loss"):
+            group.attrs[name] = reference[name]
+        group.attrs["weights"] = list(weights)
+        group.attrs["cycles"] = cycles
+        group.attrs["evolution"] = evolution

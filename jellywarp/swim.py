@@ -9,10 +9,20 @@ import math
 
 import numpy as np
 
-from jellywarp.batch import BODY_FIELDS, FIELDS, Creature
-from jellywarp.bell import Kinematics, kinematics_of
+from jellywarp.batch import Creature
+from jellywarp.records import BODY_FIELDS, FIELDS
+from jellywarp.bell import BellKinematics, Kinematics
+from jellywarp.numerics import node_spacing
+from jellywarp.replay import ReplayKinematics
 from jellywarp.scene import Scene, SceneError
 from jellywarp.stroke import tabulate
+
+
+def kinematics_of(bell) -> Kinematics:
+    """The stroke a [bell] section describes: the thin-plate one or one replayed from a file."""
+    if bell.kinematics == "file":
+        return ReplayKinematics(bell)
+    return BellKinematics(bell)
 
 
 def swim_time_step(scene: Scene, kinematics: Kinematics) -> tuple[float, int, float]:
@@ -23,8 +33,8 @@ def swim_time_step(scene: Scene, kinematics: Kinematics) -> tuple[float, int, fl
     along its normal
     (nor the water at time.velocity_scale, when set), and the explicit viscous term stays
     within time.viscous_number. With bell.auto_substeps = false the paper's step is kept."""
-    bell, d = scene.bell, scene.domain
-    h = d.size[0] / d.resolution[0]
+    bell = scene.bell
+    h = node_spacing(scene)
     period = bell.t_cont + bell.t_exp
     dt_paper = scene.time.dt if scene.time.dt > 0 else period / bell.steps_per_cycle
     speed = max(kinematics.max_normal_speed(), scene.time.velocity_scale)
@@ -51,7 +61,7 @@ def bell_creature(scene: Scene) -> Creature:
     """The bell of ``scene`` as a creature of a batch: its dt and sub-steps, and its stroke
     over one cycle when the cycle is a whole number of steps and the run is longer (else over
     the whole run)."""
-    bell, d = scene.bell, scene.domain
+    bell = scene.bell
     kinematics = kinematics_of(bell)
     dt, substeps, wall_cfl = swim_time_step(scene, kinematics)
     steps = max(1, round(scene.time.end / dt))
@@ -60,7 +70,7 @@ def bell_creature(scene: Scene) -> Creature:
     periodic = abs(per_cycle - round(per_cycle)) < 1e-6 * per_cycle \
         and round(per_cycle) <= steps + 2   # a run shorter than a cycle needs only its steps
     rows = round(per_cycle) if periodic else steps + 2
-    h = d.size[0] / d.resolution[0]
+    h = node_spacing(scene)
     material = kinematics.material_velocity if bell.wall_tangential == "material" else None
     table = tabulate(kinematics.contour, dt, rows, 0.5 * h, periodic,
                      kinematics.bending_energy, material)

@@ -1,0 +1,53 @@
+"""Bodies in the water: the interface through which a kind of body takes part in the step
+(docs/design.md, "Adding a body").
+
+A kind of body is one class holding its own device arrays for the whole batch. It never
+re-implements the step's order: for each phase it takes part in it returns the launches it
+adds (a list of actions from ``batch.kernel(...)``), and it exposes what the water needs
+through named fields, empty arrays when there is no body:
+
+    cut (B, N, W) uint8      the neighbour pairs it takes out of the water (1: cut)
+    active (B, N) int32      water nodes now (0: under the body)
+    distance (B, N) float64  node distances to it now (exact within ``cutoff``)
+    active_next, distance_next, contour_next   the same after this step's move
+    near_within [m]          nodes this close to it remap with the contour's hiding test
+    values (B, nnz) float64  eq. 9's values (its cut pairs and identity rows)
+    v_pressure (B,)          the body velocity P_b is taken at (P = P_a + V P_b)
+
+and the sizes the step allocates for it: ``rhs_count`` right sides of eq. 9 per creature (1
++ one per implicit degree of freedom), ``samples`` wall samples appended to the moved
+particles, ``record_fields`` columns appended to the step's record. Its state (what a creature
+needs to go on) is ``state_arrays()``, by name.
+
+:class:`WaterOnly` is the empty kind (a fluid-only batch); jellywarp.bodies.bell the bell.
+"""
+
+import warp as wp
+
+
+class WaterOnly:
+    """No body: every hook adds nothing, every field is empty; eq. 9's values never change."""
+
+    rhs_count = 1
+    samples = 0
+    record_fields = 0
+    values = None           # the model's uncut matrix, shared by the batch (V = 1)
+    values_change = False   # factored once per run
+
+    def __init__(self, batch):
+        dev, B = batch.device, batch.B
+        self.cut = wp.zeros((0, 0, 0), dtype=wp.uint8, device=dev)
+        self.active = self.active_next = wp.zeros((0, 0), dtype=wp.int32, device=dev)
+        self.distance = self.distance_next = wp.zeros((0, 0), dtype=wp.float64, device=dev)
+        self.contour_next = wp.zeros((B, 0), dtype=wp.vec2d, device=dev)
+        self.v_pressure = wp.zeros(0, dtype=wp.float64, device=dev)
+        self.near_within = 0.0
+
+    def state_arrays(self) -> dict:
+        return {}
+
+    def initial(self, batch) -> list:
+        return []
+
+    placement = pressure_sources = pressure_forces = move_body = move_particles = initial
+    classify_next = after_remap = record = initial

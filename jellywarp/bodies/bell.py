@@ -1,0 +1,219 @@
+"""The bell as a body of the step (paper sec. 4 and 6): its prescribed stroke, its place and
+velocity, the nodes and pairs it takes out of the water, its wall elements (the flux and the
+pressure force of the implicit coupling, or the eqs. 10-12 force), the particles reflected off
+it, its wall samples for the remap and its record (docs/design.md, "Adding a body").
+
+Everything here is launched over the whole batch; the kernels are ``kernels.bell``'s."""
+
+import numpy as np
+import warp as wp
+
+from jellywarp import stroke as strokes
+from jellywarp.kernels import bell as KB
+from jellywarp.kernels import fluid as K
+from jellywarp.kernels.layout import NUM_BODY_FIELDS
+
+STENCIL_WIDTH = 48   # most nodes a wall element's interpolation stencil holds
+
+
+def body_state(creatures: list, rho: float, device) -> "KB.Body":
+    """The bodies of ``creatures`` (batch.Creature, each with a stroke) at t = 0: at their
+    origin, moving at v0, their mass their area at the first row of their stroke times rho."""
+    n = len(creatures)
+    f64 = dict(dtype=wp.float64, device=device)
+    flags = lambda name: wp.array(np.array([getattr(c, name) for c in creatures],
+                                           dtype=np.int32), dtype=wp.int32, device=device)
+    body = KB.Body()
+    body.origin = wp.array(np.array([c.origin for c in creatures], dtype=np.float64),
+                           dtype=wp.vec2d, device=device)
+    body.y = wp.zeros(n, **f64)
+    body.v = wp.array(np.array([c.v0 for c in creatures], dtype=np.float64), **f64)
+    body.shift = wp.zeros(n, **f64)
+    body.mass = wp.array(np.array([rho * c.stroke.area for c in creatures]), **f64)
+    body.follow = flags("follow")
+    body.paper_drive = flags("paper_drive")
+    body.reaction = flags("reaction")
+    body.sound_speed = wp.array(np.array([c.sound_speed for c in creatures], dtype=np.float64),
+                                **f64)
+    body.v_implicit = wp.zeros(n, **f64)
+    body.v_pressure = wp.zeros(n, **f64)
+    body.added_mass = wp.zeros(n, **f64)
+    body.force_wall = wp.zeros(n, **f64)
+    return body
+
+
+def wall_state(creatures: int, capacity: int, device) -> "KB.Wall":
+    """Room for ``capacity`` wall elements per creature and their stencils."""
+    shape = (creatures, capacity)
+    wall = KB.Wall()
+    wall.index = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.int32, device=device)
+    wall.psi = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.float64, device=device)
+    wall.psi_force = wp.zeros(shape + (STENCIL_WIDTH,), dtype=wp.float64, device=device)
+    wall.count = wp.zeros(shape, dtype=wp.int32, device=device)
+    wall.p_a = wp.zeros(shape, dtype=wp.float64, device=device)
+    wall.p_b = wp.zeros(shape, dtype=wp.float64, device=device)
+    return wall
+
+
+class Bells:
+    """The bells of a batch, one per creature (each with its own stroke table)."""
+
+    rhs_count = 2            # P_a and P_b: the implicit body velocity is one more unknown
+    record_fields = NUM_BODY_FIELDS
+    values_change = True     # eq. 9's values follow the body: factored every step
+
+    def __init__(self, batch):
+        m, dev, B, N = batch.model, batch.device, batch.B, batch.N
+        vec = dict(dtype=wp.vec2d, device=dev)
+        f64 = dict(dtype=wp.float64, device=dev)
+        i32 = dict(dtype=wp.int32, device=dev)
+        self.tables = [c.stroke for c in batch.creatures]
+        self.stroke = strokes.upload(self.tables, dev)
+        self.mw = max(t.wall_x.shape[1] for t in self.tables)   # wall elements per creature
+        self.samples = self.mw
+        self.contour_nodes = self.tables[0].contour.shape[1]
+        method = batch.scene.method
+        self.margin = method.inactive_band * m.h   # nodes this close are inactive
+        # a node farther than this from the contour has no pair through it nor to a margin node
+        self.reach = m.re_largest * 1.01 + self.margin
+        self.near_within = m.remap_radius * 1.01 + self.margin
+        self.cutoff = max(self.reach, self.near_within)   # exact node distances within it
+        self.body = body_state(batch.creatures, m.rho, dev)
+        self.any_reaction = any(c.reaction for c in batch.creatures)
+        self.linear_wall = int(method.wall_interpolation == "linear")   # kernel flags
+        self.slip_wall = int(method.body_wall == "slip")
+        self.v_pressure = self.body.v_pressure
+        self.wall = wall_state(B, self.mw, dev)
+        self.active = wp.zeros((B, N), **i32)
+        self.active_next = wp.zeros((B, N), **i32)
+        self.distance = wp.zeros((B, N), **f64)
+        self.distance_next = wp.zeros((B, N), **f64)
+        self.cut = wp.zeros((B, N, m.width), dtype=wp.uint8, device=dev)
+        self.contour = wp.zeros((B, self.contour_nodes), **vec)
+        self.contour_next = wp.zeros((B, self.contour_nodes), **vec)
+        self.box = wp.zeros((B, 2), **vec)
+        self.box_next = wp.zeros((B, 2), **vec)
+        self.values = wp.zeros((B, m.pattern.nnz), **f64)
+
+    def state_arrays(self) -> dict:
+        """What a creature's bell needs to go on, by checkpoint name."""
+        return dict(active=self.active, distance=self.distance, body_y=self.body.y,
+                    body_v=self.body.v, body_shift=self.body.shift)
+
+    # ---------------------------------------------------------------------------- the phases
+    def initial(self, batch) -> list:
+        """Where each body is at t = 0: its contour, its nodes and their distance to it."""
+        m, B, N, s = batch.model, batch.B, batch.N, batch.state
+        return [batch.kernel(KB.place_contour, (B, self.contour_nodes),
+                             [self.stroke, s.step_count, 0, self.body, s.status, self.contour,
+                              self.box]),
+                batch.kernel(KB.classify_nodes, (B, N),
+                             [m.x, self.contour, self.box, self.margin, self.cutoff, s.status,
+                              self.active, self.distance])]
+
+    def placement(self, batch) -> list:
+        """The contour now, the neighbour pairs it cuts, its wall stencils, and eq. 9's values
+        in their fixed pattern."""
+        m, B, N, s = batch.model, batch.B, batch.N, batch.state
+        return [batch.kernel(KB.place_contour, (B, self.contour_nodes),
+                             [self.stroke, s.step_count, 0, self.body, s.status, self.contour,
+                              self.box]),
+                batch.kernel(KB.cut_pairs, (B, N),
+                             [m.x, m.nbr, m.count, self.contour, self.reach, self.distance,
+                              self.active, s.status, self.cut]),
+                batch.kernel(KB.wall_stencil, (B, self.mw),
+                             [m.node_hash.id, m.grid_points, m.x, self.active, self.contour,
+                              self.stroke, s.step_count, self.body, float(m.re_base),
+                              self.linear_wall, s.status, self.wall, s.fault, s.fault_value]),
+                batch.kernel(K.pressure_matrix, (B, N),
+                             m.operator_args() + [self.cut, m.n0, m.lam, m.row_start,
+                                                  m.pair_slot, m.diag_slot, m.pattern.level,
+                                                  self.active, s.status, self.values])]
+
+    def pressure_sources(self, batch) -> list:
+        """The wall flux into eq. 9's right sides: P_a's (the deformation) and P_b's (a unit
+        body velocity)."""
+        m, s, w = batch.model, batch.state, batch.work
+        return [batch.zero(w.rhs_b),
+                batch.kernel(KB.wall_source, (batch.B, self.mw),
+                             [self.wall, w.u_star, self.stroke, s.step_count, m.cell_area, m.rho,
+                              w.dt, s.status, w.rhs_a, w.rhs_b])]
+
+    def pressure_forces(self, batch) -> list:
+        """The wall pressure force of P_a and P_b (or the water's reaction), and the implicit
+        body velocity it gives."""
+        m, B, N, s, w = batch.model, batch.B, batch.N, batch.state, batch.work
+        out = [batch.kernel(KB.wall_pressure_force, (B, self.mw),
+                            [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count, self.body,
+                             s.status, w.acc])]
+        if self.any_reaction:
+            out.append(batch.kernel(KB.reaction_force, (B, N),
+                                    m.operator_args() + [self.cut, m.n0, w.sol_a, w.sol_b,
+                                                         self.active, self.distance, self.reach,
+                                                         m.cell_area, self.body, s.status,
+                                                         w.acc]))
+        out.append(batch.kernel(KB.implicit_body_velocity, B,
+                                [w.acc, self.body, w.dt, s.status, s.fault, s.fault_value]))
+        return out
+
+    def move_body(self, batch) -> list:
+        """The eqs. 10-12 force on the wall elements, and the body's move."""
+        m, B, s, w = batch.model, batch.B, batch.state, batch.work
+        return [batch.kernel(KB.paper_wall_force, (B, self.mw),
+                             [self.wall, m.x, w.u_proj, w.p_next, self.stroke, s.step_count,
+                              self.body, float(m.re_base), m.h, m.rho, s.status, w.acc]),
+                batch.kernel(KB.move_body, B, [w.acc, self.body, w.dt, s.status])]
+
+    def move_particles(self, batch) -> list:
+        """The moved particles under the body hidden, the contour after the move, the
+        particles reflected off it, its wall samples after the real particles."""
+        m, B, N, G, s, w = batch.model, batch.B, batch.N, batch.G, batch.state, batch.work
+        return [batch.kernel(KB.hide_inactive, (B, N), [self.active, s.status, w.x_moved]),
+                batch.kernel(KB.place_contour, (B, self.contour_nodes),
+                             [self.stroke, s.step_count, 1, self.body, s.status,
+                              self.contour_next, self.box_next]),
+                batch.kernel(KB.reflect_off_contour, (B, N),
+                             [w.x_moved, w.u_moved, self.contour_next, self.box_next,
+                              self.stroke, s.step_count, self.body, s.status, w.acc]),
+                batch.kernel(KB.wall_samples, (B, self.mw),
+                             [self.stroke, s.step_count, self.body, N + G, 1e-6 * m.h,
+                              self.slip_wall, s.status, w.x_moved, w.u_moved])]
+
+    def classify_next(self, batch) -> list:
+        """The nodes at the body's new place."""
+        m, s = batch.model, batch.state
+        return [batch.kernel(KB.classify_nodes, (batch.B, batch.N),
+                             [m.x, self.contour_next, self.box_next, self.margin, self.cutoff,
+                              s.status, self.active_next, self.distance_next])]
+
+    def after_remap(self, batch) -> list:
+        """The nodes under the body move with it; the particles that ended inside it counted."""
+        s, w = batch.state, batch.work
+        B, N = batch.B, batch.N
+        return [batch.kernel(KB.set_inactive_velocity, (B, N),
+                             [self.active_next, self.body, s.status, w.u_next]),
+                batch.kernel(KB.count_inside, (B, N),
+                             [w.x_moved, self.contour_next, self.box_next, s.status, w.acc])]
+
+    def record(self, batch) -> list:
+        """The body's record and checks; its classification becomes the state (moved with the
+        grid when it follows the body)."""
+        m, B, N, s, w = batch.model, batch.B, batch.N, batch.state, batch.work
+        return [batch.kernel(KB.record_body, B,
+                             [w.acc, self.stroke, s.step_count, self.body, m.h, s.status,
+                              s.fault, s.fault_value, s.sums, w.rows, w.history]),
+                batch.kernel(KB.commit_body, (B, N),
+                             [self.active_next, self.distance_next, w.rows, m.grid.nx, m.h, m.x,
+                              self.contour_next, self.box_next, self.margin, self.cutoff,
+                              s.status, self.active, self.distance])]
+
+    # ---------------------------------------------------------------------------- read-back
+    def grid_shift(self, b: int) -> float:
+        """How far creature b's grid has followed its body along y [m]."""
+        return float(self.body.shift.numpy()[b])
+
+    def world_contour(self, b: int, step: int, origin) -> np.ndarray:
+        """Creature b's contour in the world [m] at its step."""
+        table = self.tables[b]
+        y = float(self.body.y.numpy()[b]) + self.grid_shift(b)
+        return table.contour[step % table.rows] + origin + np.array([0.0, y])

@@ -1,0 +1,39 @@
+"""Eq. 9's solvers behind one batched interface on device arrays (docs/design.md, "Adding a
+solver").
+
+A backend is chosen by name in the scene (``solver.name``); :data:`BACKENDS` is the registry
+(the scene's choices are its keys). There is no silent fallback: a backend that cannot run
+here raises :class:`SolverUnavailable` naming what is missing.
+
+The interface, for the fixed CSR pattern of one grid (jellywarp.poisson.PressurePattern) and
+a batch of B creatures with k right sides each (1 for the water alone, 2 for today's implicit
+bell: P_a and P_b):
+
+* ``analyse(pattern, device, batch, rhs_count, value_sets)``: ordering and symbolic analysis,
+  once per run (the pattern never changes, and the analysis is of the uncut matrix, so it is
+  the same for every creature), and room for the batch;
+* ``factor(values, running)``: the numeric factorizations of ``values`` (V, nnz) (V = B, one
+  value set per creature, or V = 1, one shared by the batch, factored once) for the creatures
+  whose ``running`` (B,) int32 entry is 1. A creature whose matrix cannot be factored is
+  marked (its residual comes out infinite), the others go on;
+* ``solve(rhs, out, running)``: A_b x = rhs[b, j] into ``out[b, j]`` for each running
+  creature b and right side j ((B, k, n) device arrays), refined with the same factors while the relative
+  residual ||A x - b|| / ||b|| is above the tolerance; returns the per-creature residual (B,)
+  (the worst of its right sides; 0 for a creature not running), a device array computed on the
+  device (kernels.sparse).
+"""
+
+from jellywarp.solvers.common import SolverUnavailable, relative_residual
+from jellywarp.solvers.umfpack import UmfpackSolver
+
+BACKENDS = {"umfpack": UmfpackSolver}
+
+
+def make_solver(name: str):
+    """The backend called ``name``."""
+    if name not in BACKENDS:
+        raise SolverUnavailable(f"unknown pressure solver {name!r}; known: {', '.join(BACKENDS)}")
+    return BACKENDS[name]()
+
+
+__all__ = ["BACKENDS", "SolverUnavailable", "UmfpackSolver", "make_solver", "relative_residual"]

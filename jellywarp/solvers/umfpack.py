@@ -1,0 +1,188 @@
+"""UMFPACK (Davis 2004), the paper's solver, behind the batched interface (jellywarp.solvers):
+a host loop over the creatures, the device arrays mirrored on the host inside this adapter.
+
+UMFPACK factors one matrix at a time on the host: symbolic analysis once, one numeric
+factorization per value set, back-substitutions per right side. The values come in CSR order;
+UMFPACK reads them as the CSC storage of A^T, so it factors A^T and solves with A^T's
+transpose (UMFPACK_At), which is A. Its own iterative refinement is off: this adapter refines
+(x += A^-1 (b - A x) with the same factors), the residual r = b - A x computed on the device
+(kernels.sparse) and copied back only when a right side needs refining.
+
+On the CPU device the mirrors are the arrays themselves; on CUDA they are pinned host arrays,
+copied each step: the values (B x nnz, a body's only), the right sides and solutions
+(B x k x (N + 1)) and the running mask (B).
+"""
+
+import numpy as np
+import warp as wp
+
+from jellywarp.kernels import sparse as KS
+from jellywarp.solvers.common import SolverUnavailable
+
+
+class UmfpackSolver:
+    """Sparse LU by UMFPACK for a batch of value sets of one pattern."""
+
+    name = "umfpack"
+
+    def __init__(self, tolerance: float = 1e-10, refinements: int = 2):
+        try:
+            import scikits.umfpack as umfpack   # optional at import time: say how to get it
+        except ImportError as err:
+            raise SolverUnavailable(
+                "the pressure solver 'umfpack' needs scikit-umfpack, which is not installed "
+                f"({err}); run ./setup.sh, which builds it against the system SuiteSparse") from None
+        self._um = umfpack
+        self._context = umfpack.UmfpackContext("di")
+        self._context.control[umfpack.UMFPACK_IRSTEP] = 0
+        self._funs = self._context.funs
+        self.tolerance, self.refinements = tolerance, refinements
+        self._symbolic = None
+        self._numeric = []          # one per value set (None: not factored, or failed)
+        self.factorizations = 0     # numeric factorizations so far (a test counts them)
+
+    # ------------------------------------------------------------------------ the interface
+    def analyse(self, pattern, device, batch: int, rhs_count: int, value_sets: int) -> None:
+        """Symbolic analysis of ``pattern`` (jellywarp.poisson.PressurePattern, its uncut
+        values), and room for ``batch`` creatures of ``rhs_count`` right sides whose matrices
+        come as ``value_sets`` (1: shared by the batch, or ``batch``) value sets."""
+        if value_sets not in (1, batch):
+            raise ValueError(f"value sets {value_sets}: 1 or one per creature ({batch})")
+        n = pattern.size
+        self.device = wp.get_device(device)
+        self._row_start = np.ascontiguousarray(pattern.row_start, dtype=np.int32)
+        self._columns = np.ascontiguousarray(pattern.columns, dtype=np.int32)
+        status, self._symbolic = self._funs.symbolic(n, n, self._row_start, self._columns,
+                                                     np.ascontiguousarray(pattern.canonical),
+                                                     self._context.control, self._context.info)
+        self._check(status, "symbolic analysis")
+        self._free_numeric()
+        self._numeric = [None] * value_sets
+        self._work = np.zeros(n)
+        dev, f64 = self.device, dict(dtype=wp.float64, device=self.device)
+        self.row_start = wp.array(self._row_start, dtype=wp.int32, device=dev)
+        self.columns = wp.array(self._columns, dtype=wp.int32, device=dev)
+        self.residual = wp.zeros(batch, **f64)            # (B,) what solve() returns
+        self.per_side = wp.zeros((batch, rhs_count), **f64)
+        self.r = wp.zeros((batch, rhs_count, n), **f64)
+        self.norms = wp.zeros((batch, rhs_count, 2), **f64)
+        self.solved = wp.zeros(batch, dtype=wp.int32, device=dev)
+        self._mirrors = {}
+        self._failed = np.zeros(batch, dtype=bool)
+
+    def factor(self, values, running) -> None:
+        """Numeric factorizations of the value sets (V, nnz) of the running creatures (B,)
+        (a shared set, V = 1, when any runs); a singular one marks its creatures failed."""
+        values_h, running_h = self._to_host(values), self._to_host(running)
+        shared = values_h.shape[0] == 1
+        self._failed[:] = False
+        for v in range(values_h.shape[0]):
+            if not (running_h.any() if shared else running_h[v]):
+                continue
+            self._free(v)
+            status, numeric = self._funs.numeric(self._row_start, self._columns, values_h[v],
+                                                 self._symbolic, self._context.control,
+                                                 self._context.info)
+            self.factorizations += 1
+            if status == self._um.UMFPACK_WARNING_singular_matrix:
+                self._funs.free_numeric(numeric)
+                if shared:
+                    self._failed[:] = True
+                else:
+                    self._failed[v] = True
+                continue
+            self._check(status, "numeric factorization")
+            self._numeric[v] = numeric
+        self._values_h, self._device_values = values_h, values
+
+    def solve(self, rhs, out, running):
+        """A_b x = rhs[b, j] into out[b, j] for the running creatures, refined while a relative
+        residual is above the tolerance; returns the per-creature residual (B,) on the device."""
+        rhs_h, out_h, running_h = self._to_host(rhs), self._mirror(out), self._to_host(running)
+        values_h = self._values_h
+        shared = values_h.shape[0] == 1
+        solved = np.where(running_h == 1, KS.SOLVED, KS.SKIPPED).astype(np.int32)
+        solved[(running_h == 1) & self._failed] = KS.FAILED_FACTOR
+        todo = [(b, j) for b in np.flatnonzero(solved == KS.SOLVED) for j in range(rhs_h.shape[1])]
+        for b, j in todo:
+            v = 0 if shared else b
+            self._back_substitute(v, rhs_h[b, j], out_h[b, j])
+        solved_h = self._mirror(self.solved)
+        solved_h[:] = solved
+        self._to_device(solved_h, self.solved)
+        self._to_device(out_h, out)
+        for attempt in range(self.refinements + 1):
+            self._residual(rhs, out)
+            if attempt == self.refinements:
+                break
+            per_side = self._to_host(self.per_side)
+            refine = [(b, j) for b, j in todo if per_side[b, j] > self.tolerance]
+            if not refine:
+                break
+            r_h = self._to_host(self.r)
+            for b, j in refine:
+                v = 0 if shared else b
+                correction = np.zeros_like(self._work)
+                self._back_substitute(v, r_h[b, j], correction)
+                out_h[b, j] += correction
+            self._to_device(out_h, out)
+        return self.residual
+
+    # ------------------------------------------------------------------------ internals
+    def _residual(self, rhs, out) -> None:
+        dev = self.device
+        self.norms.zero_()
+        B, k, n = rhs.shape
+        wp.launch(KS.csr_residual, (B, k, n), [self.row_start, self.columns, self._device_values,
+                                                rhs, out, self.solved, self.r, self.norms],
+                  device=dev)
+        wp.launch(KS.relative_residuals, B, [self.norms, self.solved, self.per_side,
+                                             self.residual], device=dev)
+
+    def _back_substitute(self, v: int, rhs: np.ndarray, out: np.ndarray) -> None:
+        status = self._funs.solve(self._um.UMFPACK_At, self._row_start, self._columns,
+                                  self._values_h[v], out, rhs, self._numeric[v],
+                                  self._context.control, self._context.info)
+        self._check(status, "solve")
+
+    def _mirror(self, array) -> np.ndarray:
+        """The host array that stands for a device array (the array itself on the CPU)."""
+        if self.device.is_cpu:
+            return array.numpy()
+        key = array.ptr
+        if key not in self._mirrors:
+            self._mirrors[key] = wp.zeros(array.shape, dtype=array.dtype, device="cpu",
+                                          pinned=True)
+        return self._mirrors[key].numpy()
+
+    def _to_host(self, array) -> np.ndarray:
+        host = self._mirror(array)
+        if not self.device.is_cpu:
+            wp.copy(self._mirrors[array.ptr], array)
+            wp.synchronize_device(self.device)
+        return host
+
+    def _to_device(self, host: np.ndarray, array) -> None:
+        if not self.device.is_cpu:
+            wp.copy(array, self._mirrors[array.ptr])
+
+    def _check(self, status: int, what: str) -> None:
+        if status != self._um.UMFPACK_OK:
+            raise RuntimeError(f"UMFPACK {what} failed: {self._um.umfStatus.get(status, status)}")
+
+    def _free(self, v: int) -> None:
+        if self._numeric[v] is not None:
+            self._funs.free_numeric(self._numeric[v])
+            self._numeric[v] = None
+
+    def _free_numeric(self) -> None:
+        for v in range(len(self._numeric)):
+            self._free(v)
+
+    def __del__(self):
+        try:
+            self._free_numeric()
+            if self._symbolic is not None:
+                self._funs.free_symbolic(self._symbolic)
+        except Exception:
+            pass
