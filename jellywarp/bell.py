@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from jellywarp.rbf import anchors, gait_phase, stroke_map
+
 
 class BellError(ValueError):
     """A bell that cannot exist; the message names the key and what is allowed."""
@@ -164,14 +166,6 @@ class Kinematics:
                    for k in range(samples))
 
 
-def kinematics_of(bell) -> Kinematics:
-    """The stroke a [bell] section describes: the thin-plate one or one replayed from a file."""
-    if bell.kinematics == "file":
-        from jellywarp.replay import ReplayKinematics
-        return ReplayKinematics(bell)
-    return BellKinematics(bell)
-
-
 class BellKinematics(Kinematics):
     """The prescribed stroke of a bell (sec. 3 and 6, steps 2-3), in the bell's own frame.
 
@@ -189,7 +183,6 @@ class BellKinematics(Kinematics):
     """
 
     def __init__(self, bell):
-        from jellywarp.rbf import anchors, stroke_map
         self.bell = bell
         self.shape = BellShape(bell.diameter, bell.height, bell.thickness, bell.nodes)
         self.ellipse = rest_contour(self.shape)
@@ -206,7 +199,6 @@ class BellKinematics(Kinematics):
         self._material_full = self.map.displacement(self._material)
 
     def phase(self, t: float) -> float:
-        from jellywarp.rbf import gait_phase
         return gait_phase(t, self.bell.t_cont, self.bell.t_exp)
 
     def contour_at_phase(self, s: float) -> np.ndarray:

@@ -11,17 +11,19 @@ jellywarp installed (README, "Evolution": starting a cluster on several GPU host
 handed to ``ray.init(address=...)`` (``auto``, ``HOST:PORT``, ``ray://HOST:PORT``).
 """
 
+import tomllib
+
 import numpy as np
+
+from jellywarp.devices import quiet_warp
+from jellywarp.evolve import summary_terms
+from jellywarp.run import run_batch
+from jellywarp.scene import check_scene, scene_to_toml
+from jellywarp.solvers import SolverUnavailable
 
 
 def evaluate_sub_batch(scene_texts: list, device: str) -> list:
     """A Ray worker's job: the scenes (TOML text) run as one batch on ``device``."""
-    import tomllib
-
-    from jellywarp.devices import quiet_warp
-    from jellywarp.evolve import summary_terms
-    from jellywarp.run import run_batch
-    from jellywarp.scene import check_scene
     quiet_warp()
     scenes = [check_scene(tomllib.loads(text)) for text in scene_texts]
     summaries, _ = run_batch(scenes, device=device, progress=False)
@@ -33,9 +35,8 @@ class RayEvaluator:
 
     def __init__(self, address: str, device: str):
         try:
-            import ray
+            import ray   # optional: the cluster extra
         except ImportError:
-            from jellywarp.solvers import SolverUnavailable
             raise SolverUnavailable("--cluster needs the ray package, which is not installed: "
                                     "pip install 'jellywarp[cluster]'") from None
         self.ray, self.device = ray, device
@@ -54,7 +55,6 @@ class RayEvaluator:
         self.worker_device = "cuda:0" if cuda else "cpu"   # Ray gives each task its own GPU
 
     def run(self, scenes: list, label: str) -> list[dict]:
-        from jellywarp.scene import scene_to_toml
         texts = [scene_to_toml(s) for s in scenes]
         parts = [p for p in np.array_split(np.arange(len(texts)), self.workers) if len(p)]
         futures = [self.task.remote([texts[k] for k in p], self.worker_device) for p in parts]

@@ -16,8 +16,9 @@ import warp as wp
 
 from jellywarp.domain import NodeGrid
 from jellywarp.kernels import fluid as K
+from jellywarp.numerics import ghost_layers
 from jellywarp.poisson import assemble_canonical, build_pattern
-from jellywarp.scene import Scene, ghost_layers
+from jellywarp.scene import Scene
 
 
 class SimulationError(RuntimeError):

@@ -1,8 +1,15 @@
-"""Analytic solutions and reference data for the validation scenes."""
+"""Analytic solutions and reference data for the validation scenes (docs/design.md): a scene's
+keys in, arrays out; the scene's checks read the tables here, so this module imports no scene at
+run time."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from jellywarp.scene import Scene
+if TYPE_CHECKING:   # annotations only: jellywarp.scene.checks imports this module
+    from jellywarp.scene import Scene
 
 
 def taylor_green_decay_rate(scene: Scene, viscosity: float | None = None) -> float:

@@ -434,7 +434,7 @@ def benchmark(args) -> int:
 def substeps_report(args) -> int:
     """`jellywarp report substeps SCENE`: the paper's Table 1, time steps per cycle against wall
     time and distance swum, sub-stepped as the scene asks and with one step per paper step."""
-    from jellywarp.bell import kinematics_of
+    from jellywarp.swim import kinematics_of
     from jellywarp.devices import check_device
     from jellywarp.run import run_scene
     from jellywarp.swim import swim_time_step
@@ -668,7 +668,7 @@ def judge(path: Path, device: str = "cpu") -> dict:
     and without viscosity no growth of the kinetic energy), or unstable (it ran to its end
     past one of those limits)."""
     from jellywarp.run import run_scene
-    from jellywarp.scene import velocity_scale
+    from jellywarp.numerics import velocity_scale
     row = dict(case=path.stem, verdict="", cause="", steps=0, wall_time=0.0,
                max_residual=float("nan"), kinetic_energy_ratio=float("nan"),
                divergence_ratio=float("nan"))
@@ -690,7 +690,7 @@ def judge(path: Path, device: str = "cpu") -> dict:
                max_residual=summary.max_solver_residual)
     speed = velocity_scale(scene)
     if scene.bell is not None:
-        from jellywarp.bell import kinematics_of
+        from jellywarp.swim import kinematics_of
         speed = max(speed, kinematics_of(scene.bell).max_normal_speed())
     box = scene.domain.size[0] * scene.domain.size[1]
     reference = 0.5 * scene.fluid.density * speed**2 * box

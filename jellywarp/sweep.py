@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from jellywarp.scene import SceneError, _toml_value, load_scene
+from jellywarp.devices import check_device
+from jellywarp.run import check_batch, run_batch
+from jellywarp.scene import SceneError, load_scene, toml_value
 
 
 def parse_axis(text: str) -> tuple[str, list]:
@@ -36,15 +38,12 @@ def sweep_scenes(scene_path, axes: list, overrides=()) -> tuple[list, list]:
     combos = list(itertools.product(*[values for _, values in axes]))
     scenes = []
     for combo in combos:
-        sets = [f"{key}={_toml_value(v)}" for (key, _), v in zip(axes, combo)]
+        sets = [f"{key}={toml_value(v)}" for (key, _), v in zip(axes, combo)]
         scenes.append(load_scene(scene_path, list(overrides) + sets))
     return scenes, combos
 
 
 def run_sweep(args) -> int:
-    from jellywarp.devices import check_device
-    from jellywarp.run import check_batch, run_batch
-
     axes = [parse_axis(a) for a in args.axes]
     keys = [k for k, _ in axes]
     if len(set(keys)) != len(keys):
@@ -67,7 +66,7 @@ def run_sweep(args) -> int:
         swim = s.swim or {}
         per = swim.get("distance_per_cycle", [])
         rows.append(dict(creature=k, dir=str(dirs[k]),
-                         **{key: _toml_value(v) for key, v in zip(keys, combo)},
+                         **{key: toml_value(v) for key, v in zip(keys, combo)},
                          distance=swim.get("distance", float("nan")),
                          distance_per_cycle=" ".join(f"{d:.6g}" for d in per),
                          bending_energy=swim.get("bending_energy", float("nan")),
@@ -104,12 +103,12 @@ def _plot(rows: list, axes: list, path: Path, name: str):
     """Fitness over one swept key (a line) or two (a map); None for more."""
     if len(axes) > 2:
         return None
-    import matplotlib
+    import matplotlib   # heavy: matplotlib, only for the plot
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fitness = np.array([r["fitness"] for r in rows])
-    labels = [[_toml_value(v) for v in values] for _, values in axes]
+    labels = [[toml_value(v) for v in values] for _, values in axes]
     numeric = [all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
                for _, values in axes]
     fig, ax = plt.subplots(figsize=(6.4, 4.6), dpi=110)

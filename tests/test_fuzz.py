@@ -19,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jellywarp.cli import main
-from jellywarp.scene import Scene, SceneError, _section_type, check_scene, time_step
+from jellywarp.numerics import time_step
+from jellywarp.scene import Scene, SceneError, check_scene, section_type
 from jellywarp.run import creature_of, step_count
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,7 +34,7 @@ def _sections():
     out = []
     hints = typing.get_type_hints(Scene)
     for f in dataclasses.fields(Scene):
-        typ = _section_type(hints[f.name])
+        typ = section_type(hints[f.name])
         if dataclasses.is_dataclass(typ):
             sub = typing.get_type_hints(typ)
             out += [(f.name, g.name, sub[g.name], g.metadata) for g in dataclasses.fields(typ)]
@@ -181,7 +182,7 @@ def _valid_list(tree, section, key, typ):
     here = tree.get(section, {}) if section else tree
     if isinstance(here, dict) and key in here:
         return list(here[key])
-    default = {f.name: f for f in dataclasses.fields(_section_type(
+    default = {f.name: f for f in dataclasses.fields(section_type(
         typing.get_type_hints(Scene)[section]))}[key].default
     return [list(v) if isinstance(v, tuple) else v for v in default] or [0]
 

@@ -136,7 +136,7 @@ def test_the_cli_runs_a_bell_scene_and_refuses_one_that_does_not_fit(tmp_path, c
 def test_an_automatic_step_is_at_most_one_frame_interval():
     # water that barely moves: the CFL step, ~5e6 s, is over 1e9 frame intervals of 1 ms
     from jellywarp.run import step_count
-    from jellywarp.scene import time_step
+    from jellywarp.numerics import time_step
     scene = load_scene(SCENES / "cavity.toml", ["domain.top_velocity=[1e-9, 0.0]",
                                                 "fluid.viscosity=0.0", "validation.reference=none",
                                                 "output.frame_interval=1e-3",
