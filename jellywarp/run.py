@@ -10,13 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from jellywarp.batch import BODY_FIELDS, FIELDS, Batch, Creature, CreatureView
-from jellywarp.fluid import StepRecord
-from jellywarp.kernels import fluid as K
+from jellywarp.batch import Batch, Creature
+from jellywarp.kernels import layout as K
 from jellywarp.numerics import time_step
 from jellywarp.output import RunWriter
 from jellywarp.progress import Progress
-from jellywarp.scene import Scene, SceneError, scene_to_toml
+from jellywarp.records import COLUMN, FIELDS, record_of
+from jellywarp.scene import Scene, SceneError, check_scene, scene_to_toml, with_value
+from jellywarp.swim import bell_creature, swim_results
+from jellywarp.view import CreatureView
 
 # what the creatures of a batch share: the grid, the box, the water, the method, the solver and
 # the output (their strokes, fitness weights, time steps and end times may differ)
@@ -77,37 +79,6 @@ class RunSummary:
         return out
 
 
-@dataclass
-class BellStepRecord(StepRecord):
-    """A fluid step's record plus the body's: place and velocity [m, m/s] (y of the world,
-    the grid's following included), added mass [kg/m], bending energy (sec. 5), the implicit
-    wall pressure force and the eqs. 10-12 pressure and viscous forces [N/m], the number of
-    particles reflected off it and the number that still ended the step inside it (zero)."""
-    body_y: float = 0.0
-    body_v: float = 0.0
-    added_mass: float = 0.0
-    bending_energy: float = 0.0
-    force_wall: float = 0.0
-    force_paper_pressure: float = 0.0
-    force_paper_viscous: float = 0.0
-    inside: int = 0
-    reflected: int = 0
-
-    @property
-    def energy_loss(self) -> float:
-        """The paper's energy loss E^l: the water's kinetic energy [J/m]."""
-        return self.kinetic_energy
-
-
-def record_of(row: np.ndarray, step: int):
-    """The StepRecord (or BellStepRecord) of one history row of ``step``."""
-    values = dict(zip(FIELDS + BODY_FIELDS, row.tolist()))
-    if len(row) > len(FIELDS):
-        values["inside"], values["reflected"] = int(values["inside"]), int(values["reflected"])
-        return BellStepRecord(step, **values)
-    return StepRecord(step, **values)
-
-
 def step_count(scene: Scene, dt: float) -> tuple[int, float]:
     """Number of steps to reach time.end and the step used. A fixed dt is kept; an automatic dt
     is shortened so that a whole number of steps fills each frame interval (frames fall on
@@ -126,7 +97,6 @@ def creature_of(scene: Scene) -> Creature:
     """The creature a scene describes: its bell (jellywarp.swim), or the fluid alone. A run of
     more steps than the device counts is refused."""
     if scene.bell is not None:
-        from jellywarp.swim import bell_creature
         creature = bell_creature(scene)
     else:
         steps, dt = step_count(scene, time_step(scene))
@@ -207,9 +177,9 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
         w = writers[b]
         if w is None:
             return
-        contour = batch.world_contour(b) if batch.has_body else None
-        w.add_frame(views[b].time, batch.node_positions(b), batch.velocity(b),
-                    batch.node_pressure(b), batch.active_nodes(b), contour)
+        v = views[b]
+        w.add_frame(v.time, v.nodes(), v.velocity(), v.pressure(), v.active_nodes(),
+                    v.world_contour())
         last_frame[b] = views[b].step_index
         if B == 1:   # only a batch of one resumes (jellywarp run --resume)
             _write_checkpoint(w.path.parent, batch, b, scenes[b], w, next_frame[b], seed,
@@ -238,10 +208,10 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
             for b in range(B):
                 next_frame[b] += scenes[b].output.frame_interval
                 frame(b)
-        ended = [batch.state()["status"][b] != 0 for b in range(B)]
+        ended = [batch.progress()["status"][b] != 0 for b in range(B)]
         while batch.steps_taken < steps_max and not all(ended):
             batch.step()
-            state = batch.state()
+            state = batch.progress()
             due, finished = [], []
             for b in range(B):
                 if ended[b] or state["steps"][b] != batch.steps_taken:
@@ -264,7 +234,7 @@ def run_batch(scenes: list, out_dirs=None, device: str = "cpu", seed: int = 0,
                 bar.update(batch.steps_taken, _note(batch, state, records))
     except BaseException as err:
         where = f"interrupted at batch step {batch.steps_taken} ({type(err).__name__})"
-        state = batch.state()
+        state = batch.progress()
         try:
             flush(state)   # what was recorded so far goes into the files
         finally:
@@ -309,7 +279,6 @@ def _resume(batch, scene: Scene, folder: Path, seed: int):
     import json
     import tomllib
     import zipfile
-    from jellywarp.scene import check_scene, with_value
     path = folder / CHECKPOINT
     if not path.is_file():
         raise SceneError(f"--resume {folder}: no {CHECKPOINT} there (no run, or one killed before "
@@ -363,15 +332,16 @@ def _note(batch, state, records) -> str:
     if not records[0]:
         return ""
     last = records[0][-1][-1]
-    return (f"y {1e3 * last[len(FIELDS)]:.1f} mm" if batch.has_body else
-            f"KE {last[3]:.3e}")
+    return (f"y {1e3 * last[COLUMN['body_y']]:.1f} mm" if len(last) > len(FIELDS) else
+            f"KE {last[COLUMN['kinetic_energy']]:.3e}")
 
 
 def _summary(batch, b, scene, records, wall, writer) -> RunSummary:
     """Creature b's summary from its kept records (a failed step's is not one)."""
-    rows = np.concatenate(records) if records else np.zeros((0, batch.history.shape[2]))
-    steps = int(batch.step_count.numpy()[b])
-    col = {name: k for k, name in enumerate(FIELDS)}
+    rows = np.concatenate(records) if records else np.zeros((0, batch.work.history.shape[2]))
+    view = CreatureView(batch, b)
+    steps = view.step_index
+    col = COLUMN
     worst = lambda name: float(rows[:, col[name]].max()) if len(rows) else 0.0
     c = batch.creatures[b]
     summary = RunSummary(
@@ -380,11 +350,10 @@ def _summary(batch, b, scene, records, wall, writer) -> RunSummary:
         kinetic_energy=float(rows[-1, col["kinetic_energy"]]) if len(rows) else 0.0,
         max_divergence_before=worst("max_divergence_before"),
         max_divergence=worst("max_divergence"),
-        path=writer.path if writer else None, error=batch.fault_message(b))
+        path=writer.path if writer else None, error=view.fault_message())
     attrs = {}
-    if batch.has_body and len(rows):
-        from jellywarp.swim import swim_results
-        summary.swim = swim_results(rows, batch.eq13_means(b), scene, c.info)
+    if view.has_body and len(rows):
+        summary.swim = swim_results(rows, view.eq13_means(), scene, c.info)
         attrs = dict(summary.swim)
     if writer:
         writer.close(steps=steps, wall_time=wall, max_solver_residual=summary.max_solver_residual,
