@@ -18,7 +18,7 @@ from jellywarp.scene import Render, SceneError
 def export_vtk(run: Path, out: Path, frames: str | None = None) -> Path:
     """Write ``out/fluid_NNNNN.vtp``, ``out/bell_NNNNN.vtp`` (a bell run) and ``out/run.pvd``."""
     try:
-        import pyvista as pv
+        import pyvista as pv   # optional (jellywarp[vtk]), imported only when exporting
     except ModuleNotFoundError:
         raise ModuleNotFoundError("pyvista (the export needs it: pip install jellywarp[vtk], or "
                                   "./setup.sh)") from None

@@ -1,11 +1,19 @@
 """Pictures of a run: `jellywarp plot RUN.h5` draws a frame's speed, streamlines and pressure,
-and for a bell run its velocity over the cycles (the paper's Fig. 4) and the vorticity (Fig. 3)."""
+and for a bell run its velocity over the cycles (the paper's Fig. 4) and the vorticity (Fig. 3);
+and an evolution's fitness, contours and genes (plot_evolution, after `jellywarp evolve`)."""
 
 import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+from jellywarp.bell import BellKinematics
+from jellywarp.genome import Genome
+from jellywarp.scene import stored_scene
+
+# matplotlib is imported inside the drawing functions: it is heavy, a simulation needs none of
+# it, and its Agg backend must be chosen before pyplot is imported
 
 
 def plot_frame(run: Path, out: Path, frame: int = -1) -> Path:
@@ -60,9 +68,17 @@ def vorticity(u: np.ndarray, nx: int, ny: int, h: float) -> np.ndarray:
     return np.gradient(uy, h, axis=1) - np.gradient(ux, h, axis=0)
 
 
-def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
-    """The bell's PNGs: its velocity over each cycle and the distance swum (the paper's Fig. 4),
-    and the vorticity with the contour at one frame (Fig. 3). Returns the paths."""
+def swim_png_paths(frame_png: Path) -> tuple[Path, Path]:
+    """A bell run's two other PNGs, named after the frame's: X.png -> (X_bell_velocity.png,
+    X_vorticity.png), beside it."""
+    return (frame_png.with_name(f"{frame_png.stem}_bell_velocity{frame_png.suffix}"),
+            frame_png.with_name(f"{frame_png.stem}_vorticity{frame_png.suffix}"))
+
+
+def plot_swim(run: Path, velocity_png: Path, vorticity_png: Path, frame: int = -1) -> list[Path]:
+    """The bell's PNGs: its velocity over each cycle and the distance swum (the paper's Fig. 4)
+    to ``velocity_png``, and the vorticity with the contour at one frame (Fig. 3) to
+    ``vorticity_png``. Returns the paths written."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -80,10 +96,11 @@ def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
     period = bell["t_cont"] + bell["t_exp"]
     nx, ny = scene["domain"]["resolution"]
     h = scene["domain"]["size"][0] / nx
-    out_dir.mkdir(parents=True, exist_ok=True)
+    for png in (velocity_png, vorticity_png):
+        png.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     if len(t):   # a run stopped in its first step has no step to draw
-        paths.append(_plot_bell_velocity(scene, t, v, y, out_dir / "bell_velocity.png"))
+        paths.append(_plot_bell_velocity(scene, t, v, y, velocity_png))
     xs, ys, extent = _grid_extent(x, nx, ny, h)
     w = np.ma.masked_where(~active.reshape(ny, nx), vorticity(u, nx, ny, h))
     lim = float(np.percentile(np.abs(w.compressed()), 99)) or 1.0
@@ -97,7 +114,7 @@ def plot_swim(run: Path, out_dir: Path, frame: int = -1) -> list[Path]:
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
     fig.tight_layout()
-    paths.append(out_dir / "vorticity.png")
+    paths.append(vorticity_png)
     fig.savefig(paths[-1])
     plt.close(fig)
     return paths
@@ -141,78 +158,114 @@ def _plot_bell_velocity(scene: dict, t, v, y, path: Path) -> Path:
     return path
 
 
+def read_evolution(run: Path) -> dict:
+    """What the evolution figures draw, read from evolve.h5: its scene, optimizer, gene names,
+    per generation best, mean and worst (``generations``), every creature's generation, genes,
+    fitness and feasibility (``creatures``), the best creature's genes and the initial
+    creature's fitness (None in a file without it)."""
+    with h5py.File(run, "r") as f:
+        creatures = {k: f["creatures"][k][:] for k in ("generation", "genes", "fitness",
+                                                       "feasible")}
+        initial = f["initial"].attrs["fitness"] if "initial" in f else None
+        if initial is None and (creatures["generation"] == -1).any():
+            initial = creatures["fitness"][creatures["generation"] == -1][0]
+        return dict(scene=stored_scene(tomllib.loads(f.attrs["scene"])),
+                    generations={k: f["generations"][k][:] for k in f["generations"]},
+                    creatures=creatures, names=list(f.attrs["gene_names"]),
+                    best_genes=f.attrs.get("best_genes"), optimizer=f.attrs["optimizer"],
+                    initial_fitness=None if initial is None else float(initial))
+
+
 def plot_evolution(run: Path, out: Path) -> list[Path]:
-    """PNGs of an evolution (evolve.h5): fitness against generation (best, mean, worst),
-    the best creature's rest and contracted contours over the initial creature's, and the
-    genes of every creature over the generations."""
+    """PNGs of an evolution (evolve.h5): fitness.png (``fitness_figure``), contours.png (the
+    best creature's rest and contracted contours over the initial creature's) and genes.png
+    (``genes_figure``). Returns the paths."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from jellywarp.bell import BellKinematics
-    from jellywarp.scene import stored_scene
 
-    with h5py.File(run, "r") as f:
-        scene = stored_scene(tomllib.loads(f.attrs["scene"]))
-        g = {k: f["generations"][k][:] for k in f["generations"]}
-        creatures = {k: f["creatures"][k][:] for k in ("generation", "genes", "fitness",
-                                                       "feasible")}
-        names = list(f.attrs["gene_names"])
-        best_genes = f.attrs.get("best_genes")
-        optimizer = f.attrs["optimizer"]
+    evo = read_evolution(run)
+    figures = [("fitness.png", fitness_figure(evo)), ("contours.png", contours_figure(evo)),
+               ("genes.png", genes_figure(evo))]
     paths = []
+    for name, fig in figures:
+        if fig is not None:
+            paths.append(out / name)
+            fig.savefig(paths[-1])
+            plt.close(fig)
+    return paths
+
+
+def fitness_figure(evo: dict):
+    """The population's best, mean and worst fitness against generation, and the initial
+    creature's (generation -1, a star and a dotted line across)."""
+    import matplotlib.pyplot as plt
+    scene, g = evo["scene"], evo["generations"]
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
     for key, style in (("best", "o-"), ("mean", "s--"), ("worst", "v:")):
         values = np.where(np.isfinite(g[key]), g[key], np.nan)
         ax.plot(g["generation"], values, style, label=key, markersize=3)
+    if evo["initial_fitness"] is not None:
+        f0 = evo["initial_fitness"]
+        ax.axhline(f0, color="0.4", ls=":", lw=0.8)
+        ax.plot([-1], [f0], "*", color="k", markersize=9,
+                label=f"initial creature ({f0:.4g}), generation -1")
     ax.set_xlabel("generation")
     ax.set_ylabel(f"fitness (eq. 13, {scene.fitness.normalise} scale)")
-    ax.set_title(f"{scene.name}: {optimizer}, population's fitness")
+    ax.set_title(f"{scene.name}: {evo['optimizer']}, population's fitness")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    paths.append(out / "fitness.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
+    return fig
 
-    if best_genes is not None:
-        from jellywarp.genome import Genome
-        genome = Genome(scene)
-        best = genome.scene_of([gene.scaled(v) for gene, v in zip(genome.genes, best_genes)])
-        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
-        for bell, colour, label in ((scene.bell, "0.5", "initial"), (best.bell, "C3", "best")):
-            kin = BellKinematics(bell)
-            for phase, style in ((0.0, "-"), (1.0, "--")):
-                c = kin.contour_at_phase(phase)
-                c = np.vstack([c, c[:1]])
-                state = "rest" if phase == 0.0 else "contracted"
-                ax.plot(1e3 * c[:, 0], 1e3 * c[:, 1], style, color=colour,
-                        label=f"{label}, {state}")
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
-        ax.set_title(f"best creature: t_cont {best.bell.t_cont:.3g} s, t_exp "
-                     f"{best.bell.t_exp:.3g} s")
-        ax.legend(fontsize=7, loc="lower center", ncol=2)
-        fig.tight_layout()
-        paths.append(out / "contours.png")
-        fig.savefig(paths[-1])
-        plt.close(fig)
 
-    fig, axes = plt.subplots(len(names), 1, figsize=(6.4, 1.8 * len(names) + 0.6), dpi=110,
-                             sharex=True, squeeze=False)
+def contours_figure(evo: dict):
+    """The best creature's rest and contracted contours over the initial creature's (None when
+    no creature was feasible)."""
+    import matplotlib.pyplot as plt
+    if evo["best_genes"] is None:
+        return None
+    scene = evo["scene"]
+    genome = Genome(scene)
+    best = genome.scene_of([gene.scaled(v) for gene, v in zip(genome.genes, evo["best_genes"])])
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    for bell, colour, label in ((scene.bell, "0.5", "initial"), (best.bell, "C3", "best")):
+        kin = BellKinematics(bell)
+        for phase, style in ((0.0, "-"), (1.0, "--")):
+            c = kin.contour_at_phase(phase)
+            c = np.vstack([c, c[:1]])
+            state = "rest" if phase == 0.0 else "contracted"
+            ax.plot(1e3 * c[:, 0], 1e3 * c[:, 1], style, color=colour, label=f"{label}, {state}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title(f"best creature: t_cont {best.bell.t_cont:.3g} s, t_exp {best.bell.t_exp:.3g} s")
+    ax.legend(fontsize=7, loc="lower center", ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def genes_figure(evo: dict):
+    """Every creature's genes over the generations (the initial creature at -1), coloured by
+    its fitness on one scale (the colour bar), the infeasible as red crosses."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+    scene, names, creatures = evo["scene"], evo["names"], evo["creatures"]
+    fig, axes = plt.subplots(len(names), 1, figsize=(7.2, 1.8 * len(names) + 0.6), dpi=110,
+                             sharex=True, squeeze=False, layout="constrained")
     ok = creatures["feasible"]
+    scored = creatures["fitness"][ok & np.isfinite(creatures["fitness"])]
+    scale = Normalize(scored.min(), scored.max()) if len(scored) else Normalize(0.0, 1.0)
     for k, (ax, name) in enumerate(zip(axes[:, 0], names)):
-        ax.scatter(creatures["generation"][ok], creatures["genes"][ok, k], s=6,
-                   c=creatures["fitness"][ok], cmap="viridis")
+        dots = ax.scatter(creatures["generation"][ok], creatures["genes"][ok, k], s=6,
+                          c=creatures["fitness"][ok], cmap="viridis", norm=scale)
         ax.scatter(creatures["generation"][~ok], creatures["genes"][~ok, k], s=8, marker="x",
                    color="C3", label="infeasible" if k == 0 and (~ok).any() else None)
         ax.set_ylabel(name, fontsize=7)
-    axes[-1, 0].set_xlabel("generation")
+    fig.colorbar(dots, ax=axes[:, 0].tolist(),
+                 label=f"fitness (eq. 13, {scene.fitness.normalise} scale)")
+    axes[-1, 0].set_xlabel("generation (-1: the initial creature)")
     axes[0, 0].set_title(f"{scene.name}: genes over the generations (colour: fitness)")
     if (~ok).any():
         axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "genes.png")
-    fig.savefig(paths[-1])
-    plt.close(fig)
-    return paths
+    return fig

@@ -5,8 +5,10 @@ Used only by `jellywarp render` and the render benchmark; a simulation never imp
 """
 
 import math
+import os
 import shutil
 import subprocess
+import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,9 +16,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import warp as wp
+from PIL import Image
 
 from jellywarp.kernels import render as KR
 from jellywarp.mesh import Tentacles, bell_mesh, merge, vertex_normals
+from jellywarp.progress import Progress
 from jellywarp.scene import Render, SceneError, parse_override, stored_scene
 
 
@@ -93,9 +97,6 @@ def to_srgb8(linear: np.ndarray) -> np.ndarray:
 
 def save_png(image8: np.ndarray, path: Path) -> None:
     """Write the PNG whole or not at all (a killed render leaves no half-written frame)."""
-    import os
-
-    from PIL import Image
     tmp = path.with_name(path.name + ".tmp")
     Image.fromarray(image8).save(tmp, format="PNG")
     os.replace(tmp, path)
@@ -161,7 +162,6 @@ def write_video(frames: list[Path], out: Path, fps: float) -> Path:
                         str(len(frames)), "-pix_fmt", "yuv420p", "-vf",
                         "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(path)], check=True)
         return path
-    from PIL import Image
     path = out.with_suffix(".gif")
     images = [Image.open(p).convert("RGB") for p in frames]
     images[0].save(path, save_all=True, append_images=images[1:],
@@ -173,9 +173,6 @@ def render_run(run: Path, out: Path, width=None, height=None, spp=None, frames=N
                device: str = "cpu", progress: bool = True, overrides=()) -> dict:
     """Render the frames of a bell run to ``out/frame_NNNNN.png`` and a video. Returns what was
     written and the time per frame."""
-    import time
-    from jellywarp.progress import Progress
-
     scene, settings = run_settings(run, overrides)
     width, height = width or settings.width, height or settings.height
     for name, value, lo in (("--width", width, 8), ("--height", height, 8), ("--spp", spp or 1, 1)):

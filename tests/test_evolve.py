@@ -15,10 +15,14 @@ import numpy as np
 import pytest
 
 from jellywarp.cli import main
-from jellywarp.evolve import CHECKPOINT, Evolution, LocalEvaluator, evaluate
+from jellywarp.evaluation import (Evaluation, EvolutionError, LocalEvaluator, check_reference,
+                                  evaluate, normalised_fitness, scaled_fitness)
+from jellywarp.evolve import Evolution
+from jellywarp.evolve_store import CHECKPOINT, initial_terms
 from jellywarp.genome import Genome
 from jellywarp.optimize import OPTIMIZERS, boltzmann_accept, converged
-from jellywarp.scene import load_scene
+from jellywarp.plots import fitness_figure, genes_figure, read_evolution
+from jellywarp.scene import load_scene, scene_to_toml, with_value
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = ROOT / "scenes" / "aurelia_small.toml"
@@ -96,7 +100,6 @@ def test_at_zero_temperature_without_crossover_no_member_of_the_population_gets_
 def test_the_normalised_fitness_and_its_reference():
     """The initial creature scores w_v - w_b - w_e; normalise = none keeps eq. 13 in SI units; a
     weighted term the initial creature lacks is refused, an unweighted one is skipped."""
-    from jellywarp.evolve import Evaluation, EvolutionError, check_reference, scaled_fitness
     scene = load_scene(SMALL)
     initial = Evaluation(0, np.zeros(3), True, distance=0.005, bending_energy=0.2,
                          energy_loss=4e-4, raw_fitness=-0.058)
@@ -115,6 +118,59 @@ def test_the_normalised_fitness_and_its_reference():
     moving = Evaluation(0, np.zeros(3), True, distance=0.005, bending_energy=0.0,
                         energy_loss=0.0, raw_fitness=0.002)
     assert scaled_fitness(moving, speed, check_reference(moving, speed)) == pytest.approx(0.4)
+
+
+def test_a_run_is_scored_against_an_evolutions_initial_creature_only_as_one_of_its_creatures(
+        tmp_path):
+    """initial_terms: a creature of the evolution's scene (any stroke, its evolve.cycles) gets
+    the initial creature's terms; another grid, another length or an SI-unit evolution none."""
+    scene = load_scene(SMALL, TINY)
+    genome = Genome(scene)
+    path = tmp_path / "evolve.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["scene"] = scene_to_toml(scene)
+        f.attrs["fitness.normalise"] = "initial"
+        f.attrs["fitness.weights"] = [0.4, 0.3, 0.3]
+        f.create_group("initial").attrs.update(dict(distance=-0.002, bending_energy=0.2,
+                                                    energy_loss=4e-4))
+    other = genome.scene_of(genome.distortions(1, np.random.default_rng(2))[0])
+    assert other.bell != scene.bell
+    found, why = initial_terms(tmp_path, other)
+    assert why == "" and found["cycles"] == 1 and found["weights"] == (0.4, 0.3, 0.3)
+    assert found["reference"] == dict(distance=-0.002, bending_energy=0.2, energy_loss=4e-4)
+    terms = dict(distance=0.004, bending_energy=0.1, energy_loss=4e-4)
+    assert normalised_fitness(terms, found["weights"], found["reference"]) == pytest.approx(
+        0.4 * 2 - 0.3 * 0.5 - 0.3)
+    longer = with_value(other, "time.end", 3 * other.time.end)
+    assert initial_terms(path, longer)[0] is None and "3 cycles" in initial_terms(path, longer)[1]
+    finer = with_value(other, "domain.resolution", [40, 40])
+    assert "domain.resolution" in initial_terms(path, finer)[1]
+    with h5py.File(path, "a") as f:
+        f.attrs["fitness.normalise"] = "none"
+    assert "SI units" in initial_terms(path, other)[1]
+
+
+def test_the_fitness_plot_draws_the_initial_creature_and_the_genes_plot_has_a_colour_bar():
+    scene = load_scene(SMALL)
+    genome = Genome(scene)
+    fitness = np.array([-0.2, -0.1, -np.inf, 0.0, 0.05])
+    evo = dict(scene=scene, optimizer="ga", names=genome.names, best_genes=None,
+               initial_fitness=-0.2,
+               generations=dict(generation=np.array([0, 1]), best=np.array([-0.1, 0.05]),
+                                mean=np.array([-0.1, 0.025]), worst=np.array([-np.inf, 0.0])),
+               creatures=dict(generation=np.array([-1, 0, 0, 1, 1]), fitness=fitness,
+                              genes=np.tile(genome.values(genome.initial()), (5, 1)),
+                              feasible=np.isfinite(fitness)))
+    fig = fitness_figure(evo)
+    marked = [line for line in fig.axes[0].get_lines() if "initial creature" in line.get_label()]
+    assert len(marked) == 1
+    assert list(marked[0].get_xdata()) == [-1] and list(marked[0].get_ydata()) == [-0.2]
+    assert any("initial creature" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    fig = genes_figure(evo)
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert len(bars) == 1 and bars[0].get_ylabel() == "fitness (eq. 13, initial scale)"
+    assert bars[0].get_ylim() == pytest.approx((-0.2, 0.05))   # one scale, the initial included
+    assert len(fig.axes) == len(genome.names) + 1
 
 
 def test_the_paper_stopping_rule():
@@ -238,9 +294,26 @@ def test_best_toml_runs_and_reproduces_the_recorded_fitness_exactly(tmp_path, ca
         assert f.attrs["optimizer"] == "cmaes" and len(f["creatures/fitness"]) == 9
         assert f["creatures/reason"].shape == (9,) and f["creatures/generation"][0] == -1
         assert f["creatures/fitness"][0] == pytest.approx(0.4 - 0.3 - 0.3)   # the initial one
+    assert read_evolution(out / "evolve.h5")["initial_fitness"] == pytest.approx(0.4 - 0.3 - 0.3)
+    with h5py.File(out / "evolve.h5", "r") as f:
+        ranked = f.attrs["best_fitness"]
+        initial = dict(f["initial"].attrs)
     assert main(["run", str(out / "best.toml"), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    assert "fitness normalised as" in capsys.readouterr().out
     with h5py.File(tmp_path / "run" / "run.h5", "r") as f:
         assert f.attrs["fitness"] == recorded
+        # the fitness the evolution ranked it by, with what it divides by beside it
+        assert f.attrs["fitness_normalised"] == ranked
+        about = f["normalisation"].attrs
+        assert "initial creature" in about["definition"] and about["cycles"] == 1
+        assert about["evolution"] == str(out / "evolve.h5")
+        w = about["weights"]
+        for name in ("distance", "bending_energy", "energy_loss"):
+            assert about[name] == initial[name]
+        assert f.attrs["fitness_normalised"] == pytest.approx(
+            w[0] * f.attrs["distance"] / abs(about["distance"])
+            - w[1] * f.attrs["bending_energy"] / about["bending_energy"]
+            - w[2] * f.attrs["energy_loss"] / about["energy_loss"], rel=1e-12)
     assert main(["report", "evolution", str(out)]) == 0
     assert (out / "evolution.png").stat().st_size > 0
 
