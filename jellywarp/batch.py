@@ -39,10 +39,13 @@ import warp as wp
 from jellywarp import stroke as strokes
 from jellywarp.bodies import WaterOnly
 from jellywarp.bodies.bell import Bells
-from jellywarp.fluid import FluidModel, SimulationError, initial_velocity
+from jellywarp.fluid import FluidModel, initial_velocity
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import operators as KO
+from jellywarp.kernels import remap as KR
 from jellywarp.kernels import sparse as KS
 from jellywarp.kernels.layout import NUM_ACC, NUM_FLUID_FIELDS
+from jellywarp.kernels.structs import BoxWalls, Progress
 from jellywarp.scene import Scene
 from jellywarp.solvers import make_solver
 from jellywarp.state import State, read_state, write_state
@@ -138,6 +141,11 @@ class Batch:
         self.bodies = Bells(self) if all(has_body) else WaterOnly(self)
         self.state = State(self.B, self.N + self.G, self.device, self.bodies.state_arrays())
         self.work = Work(self, history_rows)
+        self.grid = m.grid_struct()
+        self.counters = Progress()   # the creatures' step, limit, dt, status and fault
+        c, s, w = self.counters, self.state, self.work
+        c.step, c.n_steps, c.dt, c.status = s.step_count, w.n_steps, w.dt, s.status
+        c.fault, c.fault_value = s.fault, s.fault_value
         self.history_rows = self.work.history_rows
         self.values = self.bodies.values
         if self.values is None:   # the water alone: the uncut matrix, shared by the batch
@@ -177,22 +185,24 @@ class Batch:
         """The step as (phase, actions) in order: the water's launches and the bodies'."""
         m, B, N, G, s, w, body = (self.model, self.B, self.N, self.G, self.state, self.work,
                                   self.bodies)
-        ops = m.operator_args()
+        grid, now, after = self.grid, body.presence, body.presence_next
         ghosts = [m.ghost_src, m.ghost_scale, m.ghost_shift, N, s.status]
         ghost_vectors = lambda u: self.kernel(K.ghost_vectors, (B, G), [u] + ghosts)
-        g = m.grid
-        remap = K.remap_mls2 if self.scene.method.remap == "mls2" else K.remap_shepard
+        walls = BoxWalls()
+        walls.lo, walls.hi = wp.vec2d(*m.grid.lo), wp.vec2d(*m.grid.hi)
+        walls.periodic_x, walls.periodic_y = int(m.grid.periodic[0]), int(m.grid.periodic[1])
+        remap = KR.remap_mls2 if self.scene.method.remap == "mls2" else KR.remap_shepard
         factor = [self._factor] if body.values_change else []
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),
             ("predictor", [ghost_vectors(s.u),
                            self.kernel(K.viscous_predictor, (B, N),
-                                       ops + [body.cut, m.n0, m.lam, s.u, m.nu, m.force, w.dt,
-                                              s.status, w.u_star]),
+                                       [grid, now, s.u, m.nu, m.force, w.dt, s.status,
+                                        w.u_star]),
                            ghost_vectors(w.u_star)]),
             ("pressure", [self.kernel(K.pressure_rhs, (B, N),
-                                      ops + [body.cut, m.n0, w.u_star, m.rho, w.dt, body.active,
-                                             s.status, w.div_before, w.rhs_a])]
+                                      [grid, now, w.u_star, m.rho, w.dt, s.status, w.div_before,
+                                       w.rhs_a])]
              + body.pressure_sources(self)
              + [self.kernel(KS.solvable, B, [s.status, s.fault, w.running])]),
             ("factor", factor),
@@ -202,17 +212,14 @@ class Batch:
                                                          s.status, w.p_next]),
                 self.kernel(K.ghost_scalars, (B, G), [w.p_next, m.ghost_src, N, s.status])]),
             ("projection", [self.kernel(K.projection, (B, N),
-                                        ops + [body.cut, m.n0, w.p_next, w.u_star, m.rho, w.dt,
-                                               s.status, w.u_proj]),
+                                        [grid, now, w.p_next, w.u_star, m.rho, w.dt, s.status,
+                                         w.u_proj]),
                             ghost_vectors(w.u_proj),
-                            self.kernel(K.divergence, (B, N),
-                                        ops + [body.cut, m.n0, w.u_proj, s.status,
-                                               w.div_after])]),
+                            self.kernel(KO.divergence, (B, N),
+                                        [grid, now.cut, w.u_proj, s.status, w.div_after])]),
             ("move", body.move_body(self)
              + [self.kernel(K.advect_in_box, (B, N),
-                            [m.x, w.u_proj, w.dt, wp.vec2d(*g.lo), wp.vec2d(*g.hi),
-                             int(g.periodic[0]), int(g.periodic[1]), s.status, w.x_moved,
-                             w.u_moved])]
+                            [m.x, w.u_proj, w.dt, walls, s.status, w.x_moved, w.u_moved])]
              + body.move_particles(self)
              + [self.kernel(K.ghost_positions, (B, G), [w.x_moved, m.ghost_src, m.ghost_mirror,
                                                        m.ghost_offset, N, s.status]),
@@ -221,8 +228,7 @@ class Batch:
             ("remap", [self._build_hash] + body.classify_next(self)
              + [self.kernel(remap, (B, N),
                             [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x,
-                             m.remap_radius, body.contour_next, body.distance_next,
-                             body.near_within, s.status, w.u_next])]
+                             m.remap_radius, after, s.status, w.u_next])]
              + body.after_remap(self)),
             ("diagnostics", self._diagnostics()),
         ]
@@ -230,15 +236,15 @@ class Batch:
     def _diagnostics(self) -> list:
         m, B, N, s, w, body = self.model, self.B, self.N, self.state, self.work, self.bodies
         return ([self.kernel(K.step_diagnostics, (B, N),
-                             [w.u_next, w.div_before, w.div_after, body.active_next, m.cell_area,
-                              m.rho, s.status, w.acc]),
+                             [w.u_next, w.div_before, w.div_after, body.presence_next.active,
+                              m.cell_area, m.rho, s.status, w.acc]),
                  self.kernel(K.record_step, B,
-                             [w.acc, self.residual, w.dt, m.h, self.scene.time.max_cfl,
-                              s.step_count, s.status, s.fault, s.fault_value, w.history])]
+                             [w.acc, self.residual, m.h, self.scene.time.max_cfl, self.counters,
+                              w.history])]
                 + body.record(self)
                 + [self.kernel(K.commit_fluid, (B, N), [w.u_next, w.p_next, w.rows, m.grid.nx,
                                                         N, s.status, s.u, s.p]),
-                   self.kernel(K.end_step, B, [w.n_steps, s.fault, s.step_count, s.status])])
+                   self.kernel(K.end_step, B, [self.counters])])
 
     def _build_hash(self) -> None:
         w = self.work
@@ -260,6 +266,18 @@ class Batch:
                 for action in actions:
                     action()
         self.steps_taken += 1
+
+    def advance_to(self, phase: str) -> None:
+        """Run this step's phases up to and including the last one called ``phase`` (for
+        tests and tools that look inside a step; ``step()`` runs them all)."""
+        names = [name for name, _ in self.phases]
+        if phase not in names:
+            raise ValueError(f"no phase {phase!r}; the phases: {', '.join(dict.fromkeys(names))}")
+        last = len(names) - 1 - names[::-1].index(phase)
+        for name, actions in self.phases[: last + 1]:
+            with self.timer.phase(name):
+                for action in actions:
+                    action()
 
     # ---------------------------------------------------------------------------- checkpoints
     def checkpoint(self, b: int) -> dict:

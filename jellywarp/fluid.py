@@ -16,6 +16,8 @@ import warp as wp
 
 from jellywarp.domain import NodeGrid
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import operators as KO
+from jellywarp.kernels.structs import Grid, Pattern
 from jellywarp.numerics import ghost_layers
 from jellywarp.poisson import assemble_canonical, build_pattern
 from jellywarp.scene import Scene
@@ -121,14 +123,14 @@ class FluidModel:
         """r_e, the uncut neighbour lists (trimmed to the widest), n^0 and lambda of every node."""
         N, dev = self.N, self.device
         self.re = wp.zeros(N, dtype=wp.float64, device=dev)
-        wp.launch(K.effective_radius, N, [self.node_hash.id, self.grid_points, self.x,
+        wp.launch(KO.effective_radius, N, [self.node_hash.id, self.grid_points, self.x,
                                           self.re_base, self.re_max, float(self.neighbour_target),
                                           self.re], device=dev)
         width = int(math.pi * (self.re_max / self.h) ** 2 * 1.3) + 8
         nbr = wp.zeros((N, width), dtype=wp.int32, device=dev)
         self.count = wp.zeros(N, dtype=wp.int32, device=dev)
         overflow = wp.zeros(1, dtype=wp.int32, device=dev)
-        wp.launch(K.find_neighbours, N, [self.node_hash.id, self.grid_points, self.x, self.re,
+        wp.launch(KO.find_neighbours, N, [self.node_hash.id, self.grid_points, self.x, self.re,
                                          nbr, self.count, overflow], device=dev)
         if overflow.numpy()[0]:
             raise RuntimeError(f"neighbour lists overflowed ({overflow.numpy()[0]} pairs lost)")
@@ -138,12 +140,23 @@ class FluidModel:
                             device=dev)
         self.re_largest = float(self.re.numpy().max())
         self.n0 = wp.zeros(N, dtype=wp.float64, device=dev)
-        wp.launch(K.number_density, N, [self.x, self.re, self.nbr, self.count, self.n0],
+        wp.launch(KO.number_density, N, [self.x, self.re, self.nbr, self.count, self.n0],
                   device=dev)
         self.lam = wp.zeros(N, dtype=wp.float64, device=dev)
-        wp.launch(K.laplacian_lambda, N, [self.x, self.re, self.nbr, self.count, int(continuum),
+        wp.launch(KO.laplacian_lambda, N, [self.x, self.re, self.nbr, self.count, int(continuum),
                                           self.lam], device=dev)
 
-    def operator_args(self):
-        """(x, re, nbr, count): the first arguments of every operator kernel."""
-        return [self.x, self.re, self.nbr, self.count]
+    def grid_struct(self) -> Grid:
+        """The arrays the operators read, as the kernels' Grid struct."""
+        grid = Grid()
+        grid.x, grid.re, grid.nbr, grid.count = self.x, self.re, self.nbr, self.count
+        grid.n0, grid.lam = self.n0, self.lam
+        return grid
+
+    def pattern_struct(self) -> Pattern:
+        """Where eq. 9's values go, as the kernels' Pattern struct."""
+        pattern = Pattern()
+        pattern.row_start, pattern.pair_slot = self.row_start, self.pair_slot
+        pattern.diag_slot, pattern.level = self.diag_slot, self.pattern.level
+        return pattern
+

@@ -25,6 +25,8 @@ import numpy as np
 import warp as wp
 
 from jellywarp.kernels import fluid as K
+from jellywarp.bodies import empty_presence
+from jellywarp.kernels.structs import Pattern
 
 
 @dataclass
@@ -78,22 +80,21 @@ def assemble_canonical(model, row_start, columns, pair_slot, diag_slot) -> Press
     kernel ``pressure_matrix`` on the model's device) and the border constant chosen from them."""
     dev = model.device
     ints = dict(dtype=wp.int32, device=dev)
-    start_d = wp.array(row_start, **ints)
-    slot_d = wp.array(pair_slot, **ints)
-    diag_d = wp.array(diag_slot, **ints)
+    pattern = Pattern()
+    pattern.row_start = wp.array(row_start, **ints)
+    pattern.pair_slot = wp.array(pair_slot, **ints)
+    pattern.diag_slot = wp.array(diag_slot, **ints)
     values = wp.zeros((1, len(columns)), dtype=wp.float64, device=dev)
-    no_cut = wp.zeros((0, 0, 0), dtype=wp.uint8, device=dev)
-    no_active = wp.zeros((0, 0), dtype=wp.int32, device=dev)
+    grid, no_body = model.grid_struct(), empty_presence(1, dev)   # the uncut, all-water matrix
     running = wp.zeros(1, **ints)
-    n = model.N
 
     def assemble(level):
-        wp.launch(K.pressure_matrix, (1, n), [model.x, model.re, model.nbr, model.count, no_cut,
-                                              model.n0, model.lam, start_d, slot_d, diag_d,
-                                              level, no_active, running, values], device=dev)
+        pattern.level = level
+        wp.launch(K.pressure_matrix, (1, model.N), [grid, no_body, pattern, running, values],
+                  device=dev)
         return values.numpy()[0].copy()
 
     first = assemble(0.0)
     level = float(np.mean(np.abs(first[diag_slot])))
-    return PressurePattern(n + 1, row_start, columns, pair_slot, diag_slot, level,
+    return PressurePattern(model.N + 1, row_start, columns, pair_slot, diag_slot, level,
                            assemble(level))

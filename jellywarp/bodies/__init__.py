@@ -4,15 +4,13 @@
 A kind of body is one class holding its own device arrays for the whole batch. It never
 re-implements the step's order: for each phase it takes part in it returns the launches it
 adds (a list of actions from ``batch.kernel(...)``), and it exposes what the water needs
-through named fields, empty arrays when there is no body:
+through named fields (empty arrays when there is no body):
 
-    cut (B, N, W) uint8      the neighbour pairs it takes out of the water (1: cut)
-    active (B, N) int32      water nodes now (0: under the body)
-    distance (B, N) float64  node distances to it now (exact within ``cutoff``)
-    active_next, distance_next, contour_next   the same after this step's move
-    near_within [m]          nodes this close to it remap with the contour's hiding test
-    values (B, nnz) float64  eq. 9's values (its cut pairs and identity rows)
-    v_pressure (B,)          the body velocity P_b is taken at (P = P_a + V P_b)
+    presence         kernels.structs.Presence now: the pairs it cuts, the water nodes, the
+                     node distances to it, its contour (the operators and eq. 9 read it)
+    presence_next    the same after this step's move (the remap and the record read it)
+    values           (B, nnz) eq. 9's values (its cut pairs and identity rows)
+    v_pressure       (B,) the body velocity P_b is taken at (P = P_a + V P_b)
 
 and the sizes the step allocates for it: ``rhs_count`` right sides of eq. 9 per creature (1
 + one per implicit degree of freedom), ``samples`` wall samples appended to the moved
@@ -23,6 +21,19 @@ needs to go on) is ``state_arrays()``, by name.
 """
 
 import warp as wp
+
+from jellywarp.kernels.structs import Presence
+
+
+def empty_presence(creatures: int, device) -> Presence:
+    """What the water sees where there is no body: nothing cut, every node water."""
+    presence = Presence()
+    presence.cut = wp.zeros((0, 0, 0), dtype=wp.uint8, device=device)
+    presence.active = wp.zeros((0, 0), dtype=wp.int32, device=device)
+    presence.distance = wp.zeros((0, 0), dtype=wp.float64, device=device)
+    presence.contour = wp.zeros((creatures, 0), dtype=wp.vec2d, device=device)
+    presence.near_within = 0.0
+    return presence
 
 
 class WaterOnly:
@@ -35,13 +46,8 @@ class WaterOnly:
     values_change = False   # factored once per run
 
     def __init__(self, batch):
-        dev, B = batch.device, batch.B
-        self.cut = wp.zeros((0, 0, 0), dtype=wp.uint8, device=dev)
-        self.active = self.active_next = wp.zeros((0, 0), dtype=wp.int32, device=dev)
-        self.distance = self.distance_next = wp.zeros((0, 0), dtype=wp.float64, device=dev)
-        self.contour_next = wp.zeros((B, 0), dtype=wp.vec2d, device=dev)
-        self.v_pressure = wp.zeros(0, dtype=wp.float64, device=dev)
-        self.near_within = 0.0
+        self.presence = self.presence_next = empty_presence(batch.B, batch.device)
+        self.v_pressure = wp.zeros(0, dtype=wp.float64, device=batch.device)
 
     def state_arrays(self) -> dict:
         return {}

@@ -3,15 +3,19 @@ velocity, the nodes and pairs it takes out of the water, its wall elements (the 
 pressure force of the implicit coupling, or the eqs. 10-12 force), the particles reflected off
 it, its wall samples for the remap and its record (docs/design.md, "Adding a body").
 
-Everything here is launched over the whole batch; the kernels are ``kernels.bell``'s."""
+Everything here is launched over the whole batch; the kernels are in kernels/bell.py (the
+placement), kernels/bell_coupling.py and kernels/bell_move.py."""
 
 import numpy as np
 import warp as wp
 
 from jellywarp import stroke as strokes
 from jellywarp.kernels import bell as KB
+from jellywarp.kernels import bell_coupling as KC
+from jellywarp.kernels import bell_move as KM
 from jellywarp.kernels import fluid as K
 from jellywarp.kernels.layout import NUM_BODY_FIELDS
+from jellywarp.kernels.structs import Presence
 
 STENCIL_WIDTH = 48   # most nodes a wall element's interpolation stencil holds
 
@@ -94,6 +98,21 @@ class Bells:
         self.box = wp.zeros((B, 2), **vec)
         self.box_next = wp.zeros((B, 2), **vec)
         self.values = wp.zeros((B, m.pattern.nnz), **f64)
+        self.params = KB.BodyParams()
+        p = self.params
+        p.re_base, p.linear_wall, p.slip_wall = float(m.re_base), self.linear_wall, self.slip_wall
+        p.h, p.rho, p.cell_area = m.h, m.rho, m.cell_area
+        p.reach, p.margin, p.cutoff = self.reach, self.margin, self.cutoff
+        p.sample_offset = 1e-6 * m.h
+        self.presence = self._presence(self.active, self.distance, self.contour)
+        self.presence_next = self._presence(self.active_next, self.distance_next,
+                                            self.contour_next)
+
+    def _presence(self, active, distance, contour) -> Presence:
+        presence = Presence()
+        presence.cut, presence.active, presence.distance = self.cut, active, distance
+        presence.contour, presence.near_within = contour, self.near_within
+        return presence
 
     def state_arrays(self) -> dict:
         """What a creature's bell needs to go on, by checkpoint name."""
@@ -122,62 +141,58 @@ class Bells:
                              [m.x, m.nbr, m.count, self.contour, self.reach, self.distance,
                               self.active, s.status, self.cut]),
                 batch.kernel(KB.wall_stencil, (B, self.mw),
-                             [m.node_hash.id, m.grid_points, m.x, self.active, self.contour,
-                              self.stroke, s.step_count, self.body, float(m.re_base),
-                              self.linear_wall, s.status, self.wall, s.fault, s.fault_value]),
+                             [m.node_hash.id, m.grid_points, m.x, self.presence, self.stroke,
+                              self.body, self.params, batch.counters, self.wall]),
                 batch.kernel(K.pressure_matrix, (B, N),
-                             m.operator_args() + [self.cut, m.n0, m.lam, m.row_start,
-                                                  m.pair_slot, m.diag_slot, m.pattern.level,
-                                                  self.active, s.status, self.values])]
+                             [batch.grid, self.presence, m.pattern_struct(), s.status,
+                              self.values])]
 
     def pressure_sources(self, batch) -> list:
         """The wall flux into eq. 9's right sides: P_a's (the deformation) and P_b's (a unit
         body velocity)."""
-        m, s, w = batch.model, batch.state, batch.work
+        w = batch.work
         return [batch.zero(w.rhs_b),
-                batch.kernel(KB.wall_source, (batch.B, self.mw),
-                             [self.wall, w.u_star, self.stroke, s.step_count, m.cell_area, m.rho,
-                              w.dt, s.status, w.rhs_a, w.rhs_b])]
+                batch.kernel(KC.wall_source, (batch.B, self.mw),
+                             [self.wall, w.u_star, self.stroke, self.params, batch.counters,
+                              w.rhs_a, w.rhs_b])]
 
     def pressure_forces(self, batch) -> list:
         """The wall pressure force of P_a and P_b (or the water's reaction), and the implicit
         body velocity it gives."""
-        m, B, N, s, w = batch.model, batch.B, batch.N, batch.state, batch.work
-        out = [batch.kernel(KB.wall_pressure_force, (B, self.mw),
+        B, N, s, w = batch.B, batch.N, batch.state, batch.work
+        out = [batch.kernel(KC.wall_pressure_force, (B, self.mw),
                             [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count, self.body,
                              s.status, w.acc])]
         if self.any_reaction:
-            out.append(batch.kernel(KB.reaction_force, (B, N),
-                                    m.operator_args() + [self.cut, m.n0, w.sol_a, w.sol_b,
-                                                         self.active, self.distance, self.reach,
-                                                         m.cell_area, self.body, s.status,
-                                                         w.acc]))
-        out.append(batch.kernel(KB.implicit_body_velocity, B,
+            out.append(batch.kernel(KC.reaction_force, (B, N),
+                                    [batch.grid, self.presence, w.sol_a, w.sol_b, self.params,
+                                     self.body, s.status, w.acc]))
+        out.append(batch.kernel(KC.implicit_body_velocity, B,
                                 [w.acc, self.body, w.dt, s.status, s.fault, s.fault_value]))
         return out
 
     def move_body(self, batch) -> list:
         """The eqs. 10-12 force on the wall elements, and the body's move."""
         m, B, s, w = batch.model, batch.B, batch.state, batch.work
-        return [batch.kernel(KB.paper_wall_force, (B, self.mw),
-                             [self.wall, m.x, w.u_proj, w.p_next, self.stroke, s.step_count,
-                              self.body, float(m.re_base), m.h, m.rho, s.status, w.acc]),
-                batch.kernel(KB.move_body, B, [w.acc, self.body, w.dt, s.status])]
+        return [batch.kernel(KC.paper_wall_force, (B, self.mw),
+                             [self.wall, m.x, w.u_proj, w.p_next, self.stroke, self.body,
+                              self.params, batch.counters, w.acc]),
+                batch.kernel(KC.move_body, B, [w.acc, self.body, w.dt, s.status])]
 
     def move_particles(self, batch) -> list:
         """The moved particles under the body hidden, the contour after the move, the
         particles reflected off it, its wall samples after the real particles."""
-        m, B, N, G, s, w = batch.model, batch.B, batch.N, batch.G, batch.state, batch.work
-        return [batch.kernel(KB.hide_inactive, (B, N), [self.active, s.status, w.x_moved]),
+        B, N, G, s, w = batch.B, batch.N, batch.G, batch.state, batch.work
+        return [batch.kernel(KM.hide_inactive, (B, N), [self.active, s.status, w.x_moved]),
                 batch.kernel(KB.place_contour, (B, self.contour_nodes),
                              [self.stroke, s.step_count, 1, self.body, s.status,
                               self.contour_next, self.box_next]),
-                batch.kernel(KB.reflect_off_contour, (B, N),
+                batch.kernel(KM.reflect_off_contour, (B, N),
                              [w.x_moved, w.u_moved, self.contour_next, self.box_next,
                               self.stroke, s.step_count, self.body, s.status, w.acc]),
-                batch.kernel(KB.wall_samples, (B, self.mw),
-                             [self.stroke, s.step_count, self.body, N + G, 1e-6 * m.h,
-                              self.slip_wall, s.status, w.x_moved, w.u_moved])]
+                batch.kernel(KM.wall_samples, (B, self.mw),
+                             [self.stroke, self.body, N + G, self.params, batch.counters,
+                              w.x_moved, w.u_moved])]
 
     def classify_next(self, batch) -> list:
         """The nodes at the body's new place."""
@@ -190,22 +205,21 @@ class Bells:
         """The nodes under the body move with it; the particles that ended inside it counted."""
         s, w = batch.state, batch.work
         B, N = batch.B, batch.N
-        return [batch.kernel(KB.set_inactive_velocity, (B, N),
+        return [batch.kernel(KM.set_inactive_velocity, (B, N),
                              [self.active_next, self.body, s.status, w.u_next]),
-                batch.kernel(KB.count_inside, (B, N),
+                batch.kernel(KM.count_inside, (B, N),
                              [w.x_moved, self.contour_next, self.box_next, s.status, w.acc])]
 
     def record(self, batch) -> list:
         """The body's record and checks; its classification becomes the state (moved with the
         grid when it follows the body)."""
         m, B, N, s, w = batch.model, batch.B, batch.N, batch.state, batch.work
-        return [batch.kernel(KB.record_body, B,
-                             [w.acc, self.stroke, s.step_count, self.body, m.h, s.status,
-                              s.fault, s.fault_value, s.sums, w.rows, w.history]),
-                batch.kernel(KB.commit_body, (B, N),
-                             [self.active_next, self.distance_next, w.rows, m.grid.nx, m.h, m.x,
-                              self.contour_next, self.box_next, self.margin, self.cutoff,
-                              s.status, self.active, self.distance])]
+        return [batch.kernel(KM.record_body, B,
+                             [w.acc, self.stroke, self.body, self.params, batch.counters, s.sums,
+                              w.rows, w.history]),
+                batch.kernel(KM.commit_body, (B, N),
+                             [self.presence_next, w.rows, m.grid.nx, m.x, self.box_next,
+                              self.params, s.status, self.presence])]
 
     # ---------------------------------------------------------------------------- read-back
     def grid_shift(self, b: int) -> float:

@@ -1,0 +1,234 @@
+"""Warp kernels of the implicit coupling of a body with the water (paper sec. 4): the wall
+flux into eq. 9's right sides, the wall pressure force of P_a and P_b (or the water's
+reaction), the body's implicit velocity, and the paper's explicit eqs. 10-12 force with the
+body's move under it. Conventions: kernels/bell.py."""
+
+import warp as wp
+
+from .bell import Body, BodyParams, Stroke, Wall, place_of, stroke_row
+from .fluid import flag
+from .layout import (ACC_FORCE_A, ACC_FORCE_B, ACC_PAPER_PRESSURE, ACC_PAPER_VISCOUS,
+                     BODY_MODULE, FAULT_ADDED_MASS, HALF, ONE, RUNNING, TWO, ZERO)
+from .operators import weight
+from .structs import Grid, Presence, Progress
+
+
+# --------------------------------------------------------------------------------------------
+# The implicit coupling: wall flux, wall pressure, the body's velocity
+# --------------------------------------------------------------------------------------------
+@wp.kernel(module=BODY_MODULE)
+def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
+                params: BodyParams, progress: Progress, rhs_a: wp.array2d(dtype=wp.float64),
+                rhs_b: wp.array2d(dtype=wp.float64)):
+    """The wall's share of eq. 9's right side [Pa/m^2], P = P_a + V P_b.
+
+    Wall element e misses the volume flux (u_e - W_e).n_e ds_e [m^2/s] in the cut MPS
+    divergence: u_e = sum_i psi_ie u*_i the water's velocity there, W_e = w_e + V e_y the wall's
+    (w_e its deformation velocity, V the body's). Scattered to the stencil nodes by the adjoint
+    of the interpolation, rho/dt psi_ie flux / A, it turns the cut divergence into a balance
+    over the wet volume: the V-free part goes to rhs_a, the part per unit V, -n_y ds, to rhs_b."""
+    step = progress.step
+    cell_area = params.cell_area
+    rho = params.rho
+    dt = progress.dt
+    status = progress.status
+    b, e = wp.tid()
+    if status[b] != RUNNING:
+        return
+    row = stroke_row(stroke, step, b, 0)
+    if e >= stroke.wall_count[b, row]:
+        return
+    ue = wp.vec2d(ZERO, ZERO)
+    for s in range(wall.count[b, e]):
+        ue += u_star[b, wall.index[b, e, s]] * wall.psi[b, e, s]
+    normal = stroke.wall_n[b, row, e]
+    ds = stroke.wall_ds[b, row, e]
+    flux_a = wp.dot(ue - stroke.wall_v[b, row, e], normal) * ds
+    flux_b = -normal[1] * ds
+    scale = rho / dt[b] / cell_area
+    for s in range(wall.count[b, e]):
+        i = wall.index[b, e, s]
+        wp.atomic_add(rhs_a, b, i, scale * wall.psi[b, e, s] * flux_a)
+        wp.atomic_add(rhs_b, b, i, scale * wall.psi[b, e, s] * flux_b)
+
+
+@wp.kernel(module=BODY_MODULE)
+def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
+                        p_b: wp.array2d(dtype=wp.float64), stroke: Stroke,
+                        step: wp.array(dtype=wp.int32), body: Body,
+                        status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
+    """P_a and P_b carried to wall element e (P_e = sum_i psi_ie P_i), and the y force
+    -P_e n_y ds_e [N/m] of each summed over creature b's wall (unless its force is the
+    water's reaction, ``reaction_force``)."""
+    b, e = wp.tid()
+    if status[b] != RUNNING:
+        return
+    row = stroke_row(stroke, step, b, 0)
+    if e >= stroke.wall_count[b, row]:
+        return
+    pa = ZERO
+    pb = ZERO
+    for s in range(wall.count[b, e]):
+        i = wall.index[b, e, s]
+        pa += wall.psi_force[b, e, s] * p_a[b, i]
+        pb += wall.psi_force[b, e, s] * p_b[b, i]
+    wall.p_a[b, e] = pa
+    wall.p_b[b, e] = pb
+    if body.reaction[b] == 1:
+        return
+    lift = -stroke.wall_n[b, row, e][1] * stroke.wall_ds[b, row, e]
+    wp.atomic_add(acc, b, ACC_FORCE_A, pa * lift)
+    wp.atomic_add(acc, b, ACC_FORCE_B, pb * lift)
+
+
+@wp.kernel(module=BODY_MODULE)
+def reaction_force(grid: Grid, presence: Presence, p_a: wp.array2d(dtype=wp.float64),
+                   p_b: wp.array2d(dtype=wp.float64), params: BodyParams, body: Body,
+                   status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
+    """The y pressure force on the body [N/m] as the water's reaction (Newton's third law):
+    minus the momentum per unit time the projection (eqs. 4, 8) gives the water through the
+    body's cut pairs. With a_i = sum_j kept (x_j - x_i) / |x_j - x_i|^2 w_ij, the projection
+    gives the water sum_i -A <grad P>_i = -A d/n0 sum_i sum_j (P_j - P_i) (...) = 2 A d/n0
+    sum_i P_i a_i (each kept pair counted from both ends, A the cell area); a_i is zero but
+    for nodes whose stencil the body cuts, and sums to zero over them (a constant pressure
+    pushes nothing). So F = -2 A d/n0 sum_i P_i a_i.y, summed over the water nodes within
+    ``reach`` of the contour, for P_a (ACC_FORCE_A) and P_b (ACC_FORCE_B)."""
+    x = grid.x
+    re = grid.re
+    nbr = grid.nbr
+    count = grid.count
+    n0 = grid.n0
+    cut = presence.cut
+    active = presence.active
+    distance = presence.distance
+    reach = params.reach
+    cell_area = params.cell_area
+    b, i = wp.tid()
+    if status[b] != RUNNING or body.reaction[b] == 0:
+        return
+    if active[b, i] == 0 or distance[b, i] > reach:
+        return
+    a = ZERO
+    for k in range(count[i]):
+        if cut[b, i, k] == wp.uint8(0):
+            r = x[nbr[i, k]] - x[i]
+            d2 = wp.dot(r, r)
+            a += r[1] / d2 * weight(wp.sqrt(d2), re[i])
+    f = -TWO * TWO * cell_area * a / n0[i]    # -2 A d / n0 a_y, d = 2
+    wp.atomic_add(acc, b, ACC_FORCE_A, f * p_a[b, i])
+    wp.atomic_add(acc, b, ACC_FORCE_B, f * p_b[b, i])
+
+
+@wp.kernel(module=BODY_MODULE)
+def implicit_body_velocity(acc: wp.array2d(dtype=wp.float64), body: Body,
+                           dt: wp.array(dtype=wp.float64), status: wp.array(dtype=wp.int32),
+                           fault: wp.array(dtype=wp.int32),
+                           fault_value: wp.array(dtype=wp.float64)):
+    """The body's new velocity, implicit in the pressure (sec. 4): with the wall forces
+    F = F_a + V F_b of P = P_a + V P_b, m (V - V_n) / dt = F gives
+    V = (m V_n / dt + F_a) / (m / dt - F_b); the added mass m_a = -dt F_b [kg/m] must be
+    positive. The pressure is then taken at V, or, when the eqs. 10-12 force drives the body
+    (explicitly), at V_n."""
+    b = wp.tid()
+    if status[b] != RUNNING:
+        return
+    m = body.mass[b]
+    h = dt[b]
+    f_a = acc[b, ACC_FORCE_A]
+    f_b = acc[b, ACC_FORCE_B]
+    added = -h * f_b
+    if not added > ZERO:
+        flag(fault, fault_value, b, FAULT_ADDED_MASS, added)
+    v_old = body.v[b]
+    v_new = (m * v_old / h + f_a) / (m / h - f_b)
+    body.added_mass[b] = added
+    body.v_implicit[b] = v_new
+    body.force_wall[b] = m * (v_new - v_old) / h
+    if body.paper_drive[b] == 1:
+        body.v_pressure[b] = v_old
+    else:
+        body.v_pressure[b] = v_new
+
+
+@wp.func
+def weight_gradient(d: wp.vec2d, re: wp.float64) -> wp.vec2d:
+    """Gradient of eq. 2 with respect to the point it is taken at, d = x_k - x_j [1/m]."""
+    r = wp.length(d)
+    s = TWO * r / re
+    if r == ZERO or s >= TWO:
+        return wp.vec2d(ZERO, ZERO)
+    if s < ONE:
+        dw = wp.float64(-8.0) * r / (re * re)
+    else:
+        dw = wp.float64(4.0) / re * (s - TWO)
+    return d * (dw / r)
+
+
+@wp.kernel(module=BODY_MODULE)
+def paper_wall_force(wall: Wall, x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
+                     p: wp.array2d(dtype=wp.float64), stroke: Stroke, body: Body,
+                     params: BodyParams, progress: Progress, acc: wp.array2d(dtype=wp.float64)):
+    """Force of the water on wall particle k [N/m], eqs. 10-12, with the wall stencil's nodes j,
+    summed over creature b's wall (y components):
+
+        f_press = -m_k sum_j (p_k + p_j) / (2 rho n0) grad_k w_kj
+        f_vis   = -m_k sum_j Pi_kj / n0 grad_k w_kj,   Pi = -c mu + 2 mu^2 (mu < 0), else 0,
+        mu = r_e v_kj.r_kj / (r_kj^2 + 0.01 r_e^2),    v_kj = v_k - u_j,  r_kj = x_k - x_j,
+
+    SPH sums with particle volume h^2 and the kernel normalised on the lattice (w / (n0 h^2));
+    rho-bar = rho (one density). The wall particle moves at its deformation velocity plus the
+    body's velocity at which the pressure was taken; p_k = P_a,k + V P_b,k. The paper leaves
+    the wall particle's mass open: m_k = rho n0 h^2 ds_k / (2 r_e) makes a uniform pressure on
+    a flat wall push with p ds (the half-plane integral of grad w is 2 r_e in the continuum),
+    and n0 then cancels. Two departures from the letter of eqs. 10-12: (p_k + p_j)/2 =
+    p_k + (p_j - p_k)/2, and the p_k part's one-sided sum is replaced by its continuum value,
+    -p_k n_k ds_k, so the force does not depend on the pressure's (arbitrary) level off the
+    lattice's symmetry points; and Pi is Monaghan's -c mu + 2 mu^2 (the paper prints
+    -(c mu + 2 mu^2), which would pull approaching bodies together)."""
+    step = progress.step
+    re = params.re_base
+    h = params.h
+    rho = params.rho
+    status = progress.status
+    b, e = wp.tid()
+    if status[b] != RUNNING:
+        return
+    row = stroke_row(stroke, step, b, 0)
+    if e >= stroke.wall_count[b, row]:
+        return
+    ds = stroke.wall_ds[b, row, e]
+    xe = stroke.wall_x[b, row, e] + place_of(body, b)
+    ve = stroke.wall_v[b, row, e] + wp.vec2d(ZERO, body.v_pressure[b])
+    pe = wall.p_a[b, e] + body.v_pressure[b] * wall.p_b[b, e]
+    c = body.sound_speed[b]
+    scale = h * h * ds / (TWO * re)
+    fp = wp.vec2d(ZERO, ZERO)
+    fv = wp.vec2d(ZERO, ZERO)
+    for s in range(wall.count[b, e]):
+        j = wall.index[b, e, s]
+        rkj = xe - x[j]
+        g = weight_gradient(rkj, re)
+        fp -= g * (HALF * (p[b, j] - pe))
+        mu = re * wp.dot(ve - u[b, j], rkj) / (wp.dot(rkj, rkj) + wp.float64(0.01) * re * re)
+        if mu < ZERO:
+            fv -= g * (rho * (-c * mu + TWO * mu * mu))
+    f_press = fp * scale - stroke.wall_n[b, row, e] * (pe * ds)
+    f_vis = fv * scale
+    wp.atomic_add(acc, b, ACC_PAPER_PRESSURE, f_press[1])
+    wp.atomic_add(acc, b, ACC_PAPER_VISCOUS, f_vis[1])
+
+
+@wp.kernel(module=BODY_MODULE)
+def move_body(acc: wp.array2d(dtype=wp.float64), body: Body, dt: wp.array(dtype=wp.float64),
+              status: wp.array(dtype=wp.int32)):
+    """The body moves along y [m] at its new velocity [m/s]: the implicit one, or, driven by
+    the eqs. 10-12 force F (explicitly), V_n + dt F / m."""
+    b = wp.tid()
+    if status[b] != RUNNING:
+        return
+    v_new = body.v_implicit[b]
+    if body.paper_drive[b] == 1:
+        force = acc[b, ACC_PAPER_PRESSURE] + acc[b, ACC_PAPER_VISCOUS]
+        v_new = body.v[b] + dt[b] * force / body.mass[b]
+    body.y[b] = body.y[b] + dt[b] * v_new
+    body.v[b] = v_new

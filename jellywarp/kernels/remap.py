@@ -1,0 +1,196 @@
+"""Warp kernels of the Eulerian phase (paper sec. 4 and 6, step 6): the moved particles (and a
+body's wall samples) back onto the fixed nodes, by Shepard's partition of unity (the paper's)
+or by quadratic moving least squares (the default). Beside a body a sample hidden from the node
+by its contour is left out (kernels.structs.Presence after the move). Conventions:
+kernels/fluid.py.
+"""
+
+import warp as wp
+
+from .geometry import crosses_contour
+from .layout import FAR, FLUID_MODULE, ONE, RUNNING, ZERO
+from .operators import weight
+from .structs import Presence
+
+mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
+vec6d = wp.types.vector(length=6, dtype=wp.float64)
+
+
+@wp.func
+def remap_weight(xi: wp.vec2d, xj: wp.vec2d, radius: wp.float64,
+                 contour: wp.array(dtype=wp.vec2d), near: bool) -> wp.float64:
+    """Eq. 2 weight of sample xj for node xi, zero when the contour hides it (near a body)."""
+    w = weight(wp.length(xj - xi), radius)
+    if w > ZERO and near:
+        if crosses_contour(xi, xj, contour):
+            w = ZERO
+    return w
+
+
+@wp.func
+def near_body(distance: wp.array2d(dtype=wp.float64), b: int, i: int,
+              within: wp.float64) -> bool:
+    """Whether node i lies within ``within`` [m] of creature b's body (never without one)."""
+    if distance.shape[0] == 0:
+        return False
+    return distance[b, i] < within
+
+
+@wp.kernel(module=FLUID_MODULE)
+def remap_shepard(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
+                  u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
+                  radius: wp.float64, presence: Presence, status: wp.array(dtype=wp.int32),
+                  u_nodes: wp.array2d(dtype=wp.vec2d)):
+    """Shepard interpolation (partition of unity), the paper's remap: u_i = sum w u_j / sum w.
+
+    Weights are eq. 2 with the remap radius [m]. It adds a numerical viscosity of about
+    0.24 h^2/dt when applied every step. ``moved``/``u_moved`` are the flat samples of every
+    creature, hashed with the creature as group, so a node queries only its own creature's. For
+    a node within ``near_within`` of its body a sample whose segment to the node crosses the
+    (closed) contour is left out; a fluid-only batch passes an empty Presence.
+    """
+    b, i = wp.tid()
+    if status[b] != RUNNING:
+        return
+    xi = nodes[i]
+    near = near_body(presence.distance, b, i, presence.near_within)
+    sw = ZERO
+    su = wp.vec2d(ZERO, ZERO)
+    q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xi[0]), wp.float32(xi[1]), 0.0),
+                           wp.float32(radius) * 1.001, b)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        w = remap_weight(xi, moved[j], radius, presence.contour[b], near)
+        sw += w
+        su += u_moved[j] * w
+    u_nodes[b, i] = su / sw
+
+
+@wp.func
+def quadratic_basis(d: wp.vec2d) -> vec6d:
+    """Monomials 1, x, y, x^2, xy, y^2 of a scaled offset."""
+    return vec6d(ONE, d[0], d[1], d[0] * d[0], d[0] * d[1], d[1] * d[1])
+
+
+@wp.func
+def cholesky6(m: mat66d) -> mat66d:
+    """Lower Cholesky factor of a symmetric 6x6 m; a non-positive pivot is left as zero."""
+    for c in range(6):
+        s = m[c, c]
+        for k in range(c):
+            s -= m[c, k] * m[c, k]
+        d = ZERO
+        if s > ZERO:
+            d = wp.sqrt(s)
+        m[c, c] = d
+        for r in range(c + 1, 6):
+            t = m[r, c]
+            for k in range(c):
+                t -= m[r, k] * m[c, k]
+            if d > ZERO:
+                m[r, c] = t / d
+            else:
+                m[r, c] = ZERO
+    return m
+
+
+@wp.func
+def cholesky_solve6(l: mat66d, b: vec6d) -> vec6d:
+    """Solve L L^T a = b with L from cholesky6 (all pivots positive)."""
+    y = vec6d()
+    for r in range(6):
+        t = b[r]
+        for k in range(r):
+            t -= l[r, k] * y[k]
+        y[r] = t / l[r, r]
+    a = vec6d()
+    for rr in range(6):
+        r = 5 - rr
+        t = y[r]
+        for k in range(r + 1, 6):
+            t -= l[k, r] * a[k]
+        a[r] = t / l[r, r]
+    return a
+
+
+@wp.func
+def add_normal_equations(m: mat66d, p: vec6d, w: wp.float64) -> mat66d:
+    """m + w p p^T for a symmetric m, its upper triangle and diagonal only (21 entries)."""
+    for r in range(6):
+        wr = w * p[r]
+        for c in range(r, 6):
+            m[r, c] = m[r, c] + wr * p[c]
+    return m
+
+
+@wp.kernel(module=FLUID_MODULE)
+def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
+               u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
+               radius: wp.float64, presence: Presence, status: wp.array(dtype=wp.int32),
+               u_nodes: wp.array2d(dtype=wp.vec2d)):
+    """Quadratic moving least squares remap, the default: fit a + b.d + d^T C d to the moved
+    particles' velocity (weights eq. 2 with the remap radius [m]) and take its value at the node.
+
+    Exact for quadratic fields, so it adds no numerical viscosity at leading order. The fit is
+    done relative to the velocity of the first sample seen, which keeps its round-off small (a
+    uniform stream stays uniform to the last bit). Samples are those of the node's own
+    creature (the hash grid's group); samples hidden by the contour are left out as in
+    remap_shepard. A node whose samples cannot determine a quadratic keeps their weighted mean
+    (Shepard's value). Beside a body the fitted value is limited, component by component, to
+    the range of its samples: a one-sided fit by the wall can overshoot (by the margin's tip, a
+    node reached three times its neighbours' speed after 23 cycles of aurelia and stopped the
+    run). One pass over the samples.
+    """
+    b, i = wp.tid()
+    if status[b] != RUNNING:
+        return
+    xi = nodes[i]
+    near = near_body(presence.distance, b, i, presence.near_within)
+    body = presence.contour[b]
+    q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xi[0]), wp.float32(xi[1]), 0.0),
+                           wp.float32(radius) * 1.001, b)
+    sw = ZERO
+    su = wp.vec2d(ZERO, ZERO)
+    ref = wp.vec2d(ZERO, ZERO)
+    seen = bool(False)
+    m = mat66d()
+    bx = vec6d()
+    by = vec6d()
+    inv_r = ONE / radius
+    lo = wp.vec2d(FAR, FAR)
+    hi = wp.vec2d(-FAR, -FAR)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        w = remap_weight(xi, moved[j], radius, body, near)
+        if w > ZERO:
+            uj = u_moved[j]
+            if not seen:
+                ref = uj
+                seen = True
+            sw += w
+            su += uj * w
+            lo = wp.vec2d(wp.min(lo[0], uj[0]), wp.min(lo[1], uj[1]))
+            hi = wp.vec2d(wp.max(hi[0], uj[0]), wp.max(hi[1], uj[1]))
+            p = quadratic_basis((moved[j] - xi) * inv_r)
+            m = add_normal_equations(m, p, w)
+            du = uj - ref
+            bx += p * (w * du[0])
+            by += p * (w * du[1])
+    mean = su / sw
+    for r in range(6):
+        for c in range(r):
+            m[r, c] = m[c, r]
+    # A node whose samples cannot fix a quadratic (too few, or all on a line, as beside a body)
+    # keeps the weighted mean, Shepard's value: the smallest pivot of the fit, relative to its
+    # diagonal entry, must exceed 1e-10.
+    l = cholesky6(m)
+    for c in range(6):
+        if l[c, c] * l[c, c] <= wp.float64(1.0e-10) * m[c, c]:
+            u_nodes[b, i] = mean
+            return
+    ax = cholesky_solve6(l, bx)
+    ay = cholesky_solve6(l, by)
+    fit = ref + wp.vec2d(ax[0], ay[0])
+    if near:
+        fit = wp.vec2d(wp.clamp(fit[0], lo[0], hi[0]), wp.clamp(fit[1], lo[1], hi[1]))
+    u_nodes[b, i] = fit
