@@ -96,7 +96,7 @@ def cavity_centrelines(u: np.ndarray, nx: int, ny: int, lid: float):
     Walls enter as known values (u = lid at the top, 0 elsewhere), so points at y = 1 or
     x = 0 interpolate between the wall and the first node.
     """
-    from scipy.interpolate import RegularGridInterpolator
+    from scipy.interpolate import RegularGridInterpolator   # heavy: scipy, off the scene import
 
     ux = u[:, 0].reshape(ny, nx) / lid
     vy = u[:, 1].reshape(ny, nx) / lid

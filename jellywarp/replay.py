@@ -111,7 +111,7 @@ class ReplayKinematics(Kinematics):
                                    resample_polyline(np.asarray(c), bell.nodes)
                                    for c in contours])
         if len(phases) > 1:
-            from scipy.interpolate import CubicSpline
+            from scipy.interpolate import CubicSpline   # heavy: scipy, off the scene import
             knots = np.r_[phases, phases[0] + 1.0]
             self._spline = CubicSpline(knots, np.concatenate([self.keyframes,
                                                               self.keyframes[:1]]),

@@ -1,8 +1,10 @@
 """A bell scene's creature: its stroke, its time step and its fitness (sec. 3-6).
 
 The bell's frame has the margin centre at the origin and the opening toward -y, so it swims
-toward +y. ``bell_creature`` turns a scene's [bell] into a batch's Creature (its stroke
-tabulated once for the run); ``swim_results`` reads a finished creature's records.
+toward +y. ``kinematics_of`` is the stroke a [bell] describes (the thin-plate one or one
+replayed from a file, jellywarp.replay); ``bell_creature`` turns a scene's [bell] into a batch's
+Creature (its stroke tabulated once for the run); ``swim_results`` reads a finished creature's
+records (docs/design.md).
 """
 
 import math
