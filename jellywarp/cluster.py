@@ -16,7 +16,7 @@ import tomllib
 import numpy as np
 
 from jellywarp.devices import quiet_warp
-from jellywarp.evolve import summary_terms
+from jellywarp.evaluation import summary_terms
 from jellywarp.run import run_batch
 from jellywarp.scene import check_scene, scene_to_toml
 from jellywarp.solvers import SolverUnavailable
