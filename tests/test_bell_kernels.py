@@ -9,9 +9,17 @@ from matplotlib.path import Path as MplPath
 from jellywarp import stroke as strokes
 from jellywarp.batch import Creature
 from jellywarp.bell import BellShape, rest_contour
-from jellywarp.body import body_state, wall_state
+from jellywarp.bodies import empty_presence
+from jellywarp.bodies.bell import body_state, wall_state
 from jellywarp.kernels import bell as KB
+from jellywarp.kernels import bell_coupling as KC
+from jellywarp.kernels import bell_move as KM
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import operators as KO
+from jellywarp.kernels.layout import ACC_FORCE_B, ACC_INSIDE, ACC_REFLECTED, FAULT_STENCIL, NUM_ACC
+from jellywarp.kernels.structs import Progress
+
+UNSET = float("nan")   # a struct field the kernel under test is not given: NaN, so it would show
 
 
 def _grid(n, lo, hi):
@@ -46,6 +54,43 @@ def _bodies(contours, device, spacing, origins=None):
     origins = origins or [(0.0, 0.0)] * len(contours)
     creatures = [Creature(1.0, 1, t, origin=o) for t, o in zip(tables, origins)]
     return tables, strokes.upload(tables, device), body_state(creatures, 1000.0, device)
+
+
+def _params(**values):
+    """The bodies' BodyParams with the given fields; the others NaN (flags 0)."""
+    params = KB.BodyParams()
+    for name in ("re_base", "h", "rho", "cell_area", "reach", "margin", "cutoff",
+                 "sample_offset"):
+        setattr(params, name, float(values.pop(name, UNSET)))
+    for name in ("linear_wall", "slip_wall"):
+        setattr(params, name, int(values.pop(name, 0)))
+    assert not values, values
+    return params
+
+
+def _presence(b_count, device, **fields):
+    """A Presence with the given fields (cut, active, distance, contour, near_within); the
+    others as without a body (empty arrays, near_within 0)."""
+    presence = empty_presence(b_count, device)
+    for name, value in fields.items():
+        setattr(presence, name, value)
+    return presence
+
+
+def _progress(step, status, device, fault=None, fault_value=None, dt=None):
+    """The creatures' Progress of the test's own step, status, fault and dt arrays; dt NaN and
+    n_steps 0 when not given."""
+    b_count = status.shape[0]
+    progress = Progress()
+    progress.step, progress.status = step, status
+    progress.n_steps = wp.zeros(b_count, dtype=wp.int32, device=device)
+    progress.dt = dt if dt is not None else wp.full(b_count, UNSET, dtype=wp.float64,
+                                                    device=device)
+    progress.fault = fault if fault is not None else wp.zeros(b_count, dtype=wp.int32,
+                                                              device=device)
+    progress.fault_value = (fault_value if fault_value is not None
+                            else wp.zeros(b_count, dtype=wp.float64, device=device))
+    return progress
 
 
 def _placed(stroke, body, b_count, m, device, ahead=0):
@@ -102,7 +147,7 @@ def test_no_neighbour_pair_crosses_the_bell_after_cutting(device):
     nbr = wp.zeros((n, 32), dtype=wp.int32, device=device)
     count = wp.zeros(n, dtype=wp.int32, device=device)
     overflow = wp.zeros(1, dtype=wp.int32, device=device)
-    wp.launch(K.find_neighbours, n, [grid.id, gp, x, re, nbr, count, overflow], device=device)
+    wp.launch(KO.find_neighbours, n, [grid.id, gp, x, re, nbr, count, overflow], device=device)
     status = wp.zeros(1, dtype=wp.int32, device=device)
     active = wp.zeros((1, n), dtype=wp.int32, device=device)
     dist = wp.zeros((1, n), dtype=wp.float64, device=device)
@@ -154,9 +199,10 @@ def _cylinder_wall(device, h=0.2 / 50):
     wall = wall_state(1, mw, device)
     fault = wp.zeros(1, dtype=wp.int32, device=device)
     fault_value = wp.zeros(1, dtype=wp.float64, device=device)
-    wp.launch(KB.wall_stencil, (1, mw), [grid.id, gp, x, active, contour, stroke, step, body,
-                                         2.1 * h, 0, status, wall, fault, fault_value],
-              device=device)
+    wp.launch(KB.wall_stencil, (1, mw),
+              [grid.id, gp, x, _presence(1, device, active=active, contour=contour), stroke, body,
+               _params(re_base=2.1 * h, linear_wall=0),
+               _progress(step, status, device, fault, fault_value), wall], device=device)
     return dict(table=tables[0], stroke=stroke, body=body, step=step, pts=pts, x=x,
                 active=active, wall=wall, fault=fault, status=status, h=h, mw=mw,
                 contour=circle + (0.1, 0.1))
@@ -188,23 +234,25 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     u_star = wp.zeros((1, n), dtype=wp.vec2d, device=device)
     rhs_a = wp.zeros((1, n + 1), dtype=wp.float64, device=device)
     rhs_b = wp.zeros((1, n + 1), dtype=wp.float64, device=device)
-    wp.launch(KB.wall_source, (1, c["mw"]), [wall, u_star, c["stroke"], c["step"], h * h, rho,
-                                             wp.array([dt], dtype=wp.float64, device=device),
-                                             c["status"], rhs_a, rhs_b], device=device)
+    progress = _progress(c["step"], c["status"], device,
+                         dt=wp.array([dt], dtype=wp.float64, device=device))
+    wp.launch(KC.wall_source, (1, c["mw"]),
+              [wall, u_star, c["stroke"], _params(cell_area=h * h, rho=rho), progress, rhs_a,
+               rhs_b], device=device)
     assert not rhs_a.numpy().any()   # still water and a rigid wall: no flux
     pressure = rng.normal(size=n + 1)
-    acc = wp.zeros((1, K.NUM_ACC), dtype=wp.float64, device=device)
+    acc = wp.zeros((1, NUM_ACC), dtype=wp.float64, device=device)
     p = wp.array(pressure[None], dtype=wp.float64, device=device)
-    wp.launch(KB.wall_pressure_force, (1, c["mw"]), [wall, p, p, c["stroke"], c["step"],
+    wp.launch(KC.wall_pressure_force, (1, c["mw"]), [wall, p, p, c["stroke"], c["step"],
                                                      c["body"], c["status"], acc], device=device)
     lhs = np.dot(pressure[:n], rhs_b.numpy()[0, :n]) * h * h * dt / rho
-    force_b = acc.numpy()[0, K.ACC_FORCE_B]
+    force_b = acc.numpy()[0, ACC_FORCE_B]
     assert abs(lhs - force_b) < 1e-12 * np.abs(wall.p_b.numpy()[0] * table.wall_ds[0]).sum()
     flux = -table.wall_n[0, :m, 1] * table.wall_ds[0, :m]
     total = rhs_b.numpy()[0, :n].sum() * h * h * dt / rho
     assert abs(total - flux.sum()) < 1e-12 * np.abs(flux).sum()
     ones = wp.array(np.ones((1, n + 1)), dtype=wp.float64, device=device)
-    wp.launch(KB.wall_pressure_force, (1, c["mw"]), [wall, ones, ones, c["stroke"], c["step"],
+    wp.launch(KC.wall_pressure_force, (1, c["mw"]), [wall, ones, ones, c["stroke"], c["step"],
                                                      c["body"], c["status"], acc], device=device)
     np.testing.assert_allclose(wall.p_a.numpy()[0, :m], 1.0, rtol=1e-13)
 
@@ -229,10 +277,12 @@ def test_a_wall_element_that_sees_no_water_is_a_fault_of_its_creature_alone(devi
     wall = wall_state(2, mw, device)
     fault = wp.zeros(2, dtype=wp.int32, device=device)
     fault_value = wp.zeros(2, dtype=wp.float64, device=device)
-    wp.launch(KB.wall_stencil, (2, mw), [grid.id, gp, x, active, contour, stroke, step, body,
-                                         2.1 * h, 0, wp.zeros(2, dtype=wp.int32, device=device),
-                                         wall, fault, fault_value], device=device)
-    assert list(fault.numpy()) == [0, K.FAULT_STENCIL]
+    progress = _progress(step, wp.zeros(2, dtype=wp.int32, device=device), device, fault,
+                         fault_value)
+    wp.launch(KB.wall_stencil, (2, mw),
+              [grid.id, gp, x, _presence(2, device, active=active, contour=contour), stroke, body,
+               _params(re_base=2.1 * h, linear_wall=0), progress, wall], device=device)
+    assert list(fault.numpy()) == [0, FAULT_STENCIL]
 
 
 def test_reflection_mirrors_particles_out_of_the_bell_and_reverses_their_normal_speed(device, rng):
@@ -252,21 +302,21 @@ def test_reflection_mirrors_particles_out_of_the_bell_and_reverses_their_normal_
     assert inside.sum() > 50
     xd = wp.array(x[None], dtype=wp.vec2d, device=device)
     ud = wp.array(u[None], dtype=wp.vec2d, device=device)
-    acc = wp.zeros((1, K.NUM_ACC), dtype=wp.float64, device=device)
+    acc = wp.zeros((1, NUM_ACC), dtype=wp.float64, device=device)
     step = wp.zeros(1, dtype=wp.int32, device=device)
-    wp.launch(KB.reflect_off_contour, (1, len(x)),
+    wp.launch(KM.reflect_off_contour, (1, len(x)),
               [xd, ud, placed, box, stroke, step, body, wp.zeros(1, dtype=wp.int32,
                                                                   device=device), acc],
               device=device)
     xo, uo = xd.numpy()[0], ud.numpy()[0]
-    assert acc.numpy()[0, K.ACC_REFLECTED] == inside.sum()
+    assert acc.numpy()[0, ACC_REFLECTED] == inside.sum()
     np.testing.assert_array_equal(xo[~inside], x[~inside])
     np.testing.assert_array_equal(uo[~inside], u[~inside])
     assert not MplPath(contour).contains_points(xo).any()
-    wp.launch(KB.count_inside, (1, len(x)), [xd, placed, box, wp.zeros(1, dtype=wp.int32,
+    wp.launch(KM.count_inside, (1, len(x)), [xd, placed, box, wp.zeros(1, dtype=wp.int32,
                                                                         device=device), acc],
               device=device)
-    assert acc.numpy()[0, K.ACC_INSIDE] == 0
+    assert acc.numpy()[0, ACC_INSIDE] == 0
     a, b = contour, np.roll(contour, -1, axis=0)
     mirrored = 0
     for i in np.nonzero(inside)[0]:
@@ -317,11 +367,13 @@ def test_following_moves_the_state_by_whole_rows_and_classifies_the_rows_that_en
     _, contour, box = _placed(stroke, body, 2, 4, device)
     active = wp.zeros((2, n), dtype=wp.int32, device=device)
     distance = wp.zeros((2, n), dtype=wp.float64, device=device)
-    wp.launch(KB.commit_body, (2, n), [wp.array(act_next, dtype=wp.int32, device=device),
-                                       wp.array(dist_next, dtype=wp.float64, device=device),
-                                       rows, nx, h, wp.array(pts, dtype=wp.vec2d, device=device),
-                                       contour, box, 0.003, 1.0, status, active, distance],
-              device=device)
+    after = _presence(2, device, active=wp.array(act_next, dtype=wp.int32, device=device),
+                      distance=wp.array(dist_next, dtype=wp.float64, device=device),
+                      contour=contour)
+    now = _presence(2, device, active=active, distance=distance)
+    wp.launch(KM.commit_body, (2, n),
+              [after, rows, nx, wp.array(pts, dtype=wp.vec2d, device=device), box,
+               _params(h=h, margin=0.003, cutoff=1.0), status, now], device=device)
     a, d = active.numpy(), distance.numpy()
     np.testing.assert_array_equal(a[0, : n - 2 * nx], act_next[0, 2 * nx:])
     np.testing.assert_array_equal(d[1], dist_next[1])

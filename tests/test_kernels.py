@@ -3,7 +3,11 @@
 import numpy as np
 import warp as wp
 
+from jellywarp.bodies import empty_presence
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import operators as KO
+from jellywarp.kernels import remap as KR
+from jellywarp.kernels.structs import BoxWalls, Grid
 
 
 def weight_np(r, re):
@@ -25,40 +29,48 @@ class Cloud:
         self.grid = wp.HashGrid(32, 32, 1, device=device)
         self.grid.build(self.gp, radius=float(re_base))
         self.re = wp.zeros(n, dtype=wp.float64, device=device)
-        wp.launch(K.effective_radius, n, [self.grid.id, self.gp, self.x, re_base,
-                                          re_max or re_base, float(target), self.re],
+        wp.launch(KO.effective_radius, n, [self.grid.id, self.gp, self.x, re_base,
+                                           re_max or re_base, float(target), self.re],
                   device=device)
         self.nbr = wp.zeros((n, 64), dtype=wp.int32, device=device)
         self.count = wp.zeros(n, dtype=wp.int32, device=device)
         overflow = wp.zeros(1, dtype=wp.int32, device=device)
-        wp.launch(K.find_neighbours, n, [self.grid.id, self.gp, self.x, self.re, self.nbr,
-                                         self.count, overflow], device=device)
+        wp.launch(KO.find_neighbours, n, [self.grid.id, self.gp, self.x, self.re, self.nbr,
+                                          self.count, overflow], device=device)
         assert overflow.numpy()[0] == 0
         self.n0 = wp.zeros(n, dtype=wp.float64, device=device)
-        wp.launch(K.number_density, n, [self.x, self.re, self.nbr, self.count, self.n0],
+        wp.launch(KO.number_density, n, [self.x, self.re, self.nbr, self.count, self.n0],
                   device=device)
         self.lam = wp.zeros(n, dtype=wp.float64, device=device)
-        wp.launch(K.laplacian_lambda, n, [self.x, self.re, self.nbr, self.count, int(continuum),
-                                          self.lam], device=device)
+        wp.launch(KO.laplacian_lambda, n, [self.x, self.re, self.nbr, self.count, int(continuum),
+                                           self.lam], device=device)
+        self.tables = grid_struct(self.x, self.re, self.nbr, self.count, self.n0, self.lam)
 
     def neighbour_sets(self):
         nbr, count = self.nbr.numpy(), self.count.numpy()
         return [set(nbr[i, : count[i]].tolist()) for i in range(len(self.pts))]
 
-    def apply(self, kernel, field, dtype_out, *extra, cut=None):
+    def apply(self, kernel, field, dtype_out, cut=None):
         """The operator ``kernel`` on one creature's ``field`` (n,) or (n, 2), its pairs cut by
-        ``cut`` (n, W) when given."""
+        ``cut`` (n, W) when given (the Laplacian reads the cloud's own lambda)."""
         n = len(self.pts)
         dtype_in = wp.vec2d if field.ndim == 2 else wp.float64
         f = wp.array(field[None], dtype=dtype_in, device=self.device)
         out = wp.zeros((1, n), dtype=dtype_out, device=self.device)
         mask = np.zeros((0, 0, 0), dtype=np.uint8) if cut is None else cut[None].astype(np.uint8)
         cut_d = wp.array(mask, dtype=wp.uint8, device=self.device)
-        args = [self.x, self.re, self.nbr, self.count, cut_d, self.n0, *extra, f]
-        if kernel is K.divergence:
+        args = [self.tables, cut_d, f]
+        if kernel is KO.divergence:
             args.append(wp.zeros(1, dtype=wp.int32, device=self.device))
         wp.launch(kernel, (1, n), args + [out], device=self.device)
         return out.numpy()[0]
+
+
+def grid_struct(x, re, nbr, count, n0, lam) -> Grid:
+    """The operators' Grid struct of a test's own arrays."""
+    grid = Grid()
+    grid.x, grid.re, grid.nbr, grid.count, grid.n0, grid.lam = x, re, nbr, count, n0, lam
+    return grid
 
 
 def jittered_lattice(n, h, jitter, rng):
@@ -84,7 +96,7 @@ def interior(pts, h, n, margin):
 @wp.kernel
 def eval_weight(r: wp.array(dtype=wp.float64), re: wp.float64, out: wp.array(dtype=wp.float64)):
     i = wp.tid()
-    out[i] = K.weight(r[i], re)
+    out[i] = KO.weight(r[i], re)
 
 
 def test_weight_function_matches_eq2(device):
@@ -144,11 +156,11 @@ def test_operators_match_brute_force(device, rng):
     lap_ref = 4 / (lam * n0)[:, None] * np.einsum("ij,ijk->ik", w, du)
     div_ref = 2 / n0 * np.einsum("ij,ij->i", w / r2, np.einsum("ijk,ijk->ij", du, d))
 
-    np.testing.assert_allclose(cloud.apply(K.gradient, phi, wp.vec2d), grad_ref, rtol=1e-11,
+    np.testing.assert_allclose(cloud.apply(KO.gradient, phi, wp.vec2d), grad_ref, rtol=1e-11,
                                atol=1e-9)
-    np.testing.assert_allclose(cloud.apply(K.laplacian, vel, wp.vec2d, cloud.lam), lap_ref,
+    np.testing.assert_allclose(cloud.apply(KO.laplacian, vel, wp.vec2d), lap_ref,
                                rtol=1e-11, atol=1e-7)
-    np.testing.assert_allclose(cloud.apply(K.divergence, vel, wp.float64), div_ref, rtol=1e-11,
+    np.testing.assert_allclose(cloud.apply(KO.divergence, vel, wp.float64), div_ref, rtol=1e-11,
                                atol=1e-9)
 
 
@@ -175,11 +187,11 @@ def test_a_cut_mask_leaves_its_pairs_out_of_every_operator(device, rng):
     grad_ref = 2 / n0[:, None] * np.einsum("ij,ijk->ik", dphi * w / r2, d)
     lap_ref = 4 / (lam * n0)[:, None] * np.einsum("ij,ijk->ik", w, du)
     div_ref = 2 / n0 * np.einsum("ij,ij->i", w / r2, np.einsum("ijk,ijk->ij", du, d))
-    np.testing.assert_allclose(cloud.apply(K.gradient, phi, wp.vec2d, cut=cut), grad_ref,
+    np.testing.assert_allclose(cloud.apply(KO.gradient, phi, wp.vec2d, cut=cut), grad_ref,
                                rtol=1e-11, atol=1e-9)
-    np.testing.assert_allclose(cloud.apply(K.laplacian, vel, wp.vec2d, cloud.lam, cut=cut),
+    np.testing.assert_allclose(cloud.apply(KO.laplacian, vel, wp.vec2d, cut=cut),
                                lap_ref, rtol=1e-11, atol=1e-7)
-    np.testing.assert_allclose(cloud.apply(K.divergence, vel, wp.float64, cut=cut), div_ref,
+    np.testing.assert_allclose(cloud.apply(KO.divergence, vel, wp.float64, cut=cut), div_ref,
                                rtol=1e-11, atol=1e-9)
 
 
@@ -191,10 +203,10 @@ def _polynomial_errors(device, rng, jitter):
     cloud = Cloud(pts, 2.1 * h, device)
     inner = interior(pts, h, n, 3.0)
     x, y = pts[:, 0], pts[:, 1]
-    g = cloud.apply(K.gradient, 3 * x - 2 * y + 1, wp.vec2d)[inner]
+    g = cloud.apply(KO.gradient, 3 * x - 2 * y + 1, wp.vec2d)[inner]
     vel = np.stack([x**2 + 2 * y**2, x * y], axis=1)
-    lap = cloud.apply(K.laplacian, vel, wp.vec2d, cloud.lam)[inner]
-    div = cloud.apply(K.divergence, vel, wp.float64)[inner]
+    lap = cloud.apply(KO.laplacian, vel, wp.vec2d)[inner]
+    div = cloud.apply(KO.divergence, vel, wp.float64)[inner]
     return dict(grad=np.linalg.norm(g - [3.0, -2.0], axis=1) / np.sqrt(13.0),
                 lap=np.abs(lap - [6.0, 0.0]).max(axis=1) / 6.0,
                 div=np.abs(div - 3 * x[inner]) / np.abs(3 * x[inner]).max())
@@ -230,7 +242,7 @@ def test_continuum_lambda_overweights_the_laplacian(device, rng):
     ratio = lattice.lam.numpy()[inner] / paper.lam.numpy()[inner]
     np.testing.assert_allclose(ratio, 1.33, atol=0.01)
     vel = np.stack([pts[:, 0] ** 2, 0 * pts[:, 0]], axis=1)   # lap = (2, 0)
-    lap = paper.apply(K.laplacian, vel, wp.vec2d, paper.lam)[inner]
+    lap = paper.apply(KO.laplacian, vel, wp.vec2d)[inner]
     np.testing.assert_allclose(lap[:, 0], 2.0 * ratio, rtol=1e-9)
 
 
@@ -249,8 +261,7 @@ def _remap(device, kernel, pts, vel, nodes, radius, creatures=1):
     wp.launch(kernel, (creatures, len(nodes)),
               [grid.id, x, wp.array(vel.reshape(-1, 2), dtype=wp.vec2d, device=device),
                wp.array(nodes, dtype=wp.vec2d, device=device), radius,
-               wp.zeros((creatures, 0), dtype=wp.vec2d, device=device),
-               wp.zeros((0, 0), dtype=wp.float64, device=device), 0.0,
+               empty_presence(creatures, device),
                wp.zeros(creatures, dtype=wp.int32, device=device), out], device=device)
     return out.numpy() if creatures > 1 else out.numpy()[0]
 
@@ -267,11 +278,11 @@ def test_remap_mls2_is_exact_for_quadratics_and_shepard_is_not(device, rng):
                          -1 + 0.04 * y * y + 0.01 * x], axis=1)
 
     exact = field(nodes)[inner]
-    mls = _remap(device, K.remap_mls2, moved, field(moved), nodes, 2.1 * h)[inner]
+    mls = _remap(device, KR.remap_mls2, moved, field(moved), nodes, 2.1 * h)[inner]
     np.testing.assert_allclose(mls, exact, rtol=0, atol=1e-10)
-    shep = _remap(device, K.remap_shepard, moved, field(moved), nodes, 2.1 * h)[inner]
+    shep = _remap(device, KR.remap_shepard, moved, field(moved), nodes, 2.1 * h)[inner]
     assert np.abs(shep - exact).max() > 1e-3
-    const = _remap(device, K.remap_shepard, moved, np.ones_like(moved), nodes, 2.1 * h)
+    const = _remap(device, KR.remap_shepard, moved, np.ones_like(moved), nodes, 2.1 * h)
     np.testing.assert_allclose(const, 1.0, rtol=1e-14)
 
 
@@ -282,7 +293,7 @@ def test_remap_of_a_batch_sees_only_its_own_creature(device, rng):
     nodes = jittered_lattice(n, h, 0.0, rng)
     moved = [nodes + rng.uniform(-0.3, 0.3, nodes.shape) * h for _ in range(3)]
     vel = [rng.normal(size=nodes.shape) for _ in range(3)]
-    for kernel in (K.remap_mls2, K.remap_shepard):
+    for kernel in (KR.remap_mls2, KR.remap_shepard):
         together = _remap(device, kernel, moved, vel, nodes, 2.1 * h, creatures=3)
         for b in range(3):
             alone = _remap(device, kernel, moved[b], vel[b], nodes, 2.1 * h)
@@ -299,8 +310,10 @@ def test_advect_reflects_at_walls_and_leaves_periodic_sides_to_the_images(device
     un = wp.zeros((3, 4), dtype=wp.vec2d, device=device)
     dt = wp.array([1.0, 2.0, 1.0], dtype=wp.float64, device=device)
     status = wp.array([0, 0, 1], dtype=wp.int32, device=device)
-    wp.launch(K.advect_in_box, (3, 4), [xd, ud, dt, wp.vec2d(0.0, 0.0), wp.vec2d(1.0, 1.0), 1, 0,
-                                        status, xn, un], device=device)
+    walls = BoxWalls()
+    walls.lo, walls.hi = wp.vec2d(0.0, 0.0), wp.vec2d(1.0, 1.0)
+    walls.periodic_x, walls.periodic_y = 1, 0
+    wp.launch(K.advect_in_box, (3, 4), [xd, ud, dt, walls, status, xn, un], device=device)
     for b in range(2):
         np.testing.assert_allclose(xn.numpy()[b], [[-0.05, 0.5], [1.05, 0.5], [0.5, 0.02],
                                                    [0.5, 0.98]], atol=1e-14)
