@@ -12,8 +12,6 @@ from jellywarp.devices import check_device
 from jellywarp.evolve_command import evolve_command
 from jellywarp.evolve_store import EVOLVE_H5, evolution_file, store_run_fitness
 from jellywarp.plots import plot_frame, plot_swim, swim_png_paths
-from jellywarp.reports import (benchmark, convergence_report, evolution_report, render_benchmark,
-                               stability_report, substeps_report)
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
 from jellywarp.solvers import SolverUnavailable
@@ -214,8 +212,6 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Run the command of ``argv`` (default sys.argv); returns its exit status (EXIT_STATUS)."""
     args = _parser().parse_args(argv)
-    reports = {"substeps": substeps_report, "convergence": convergence_report,
-               "evolution": evolution_report, "stability": stability_report}
     try:
         if args.command == "run":
             return _run(args)
@@ -223,12 +219,20 @@ def main(argv=None) -> int:
             return run_sweep(args)
         if args.command == "evolve":
             return evolve_command(args)
-        if args.command == "report":
-            return reports[args.report](args)
+        if args.command in ("report", "benchmark"):
+            # imported here, not at the top: the reports package brings the renderer (for its
+            # render benchmark), which a simulation never imports (tests/test_render.py)
+            from jellywarp import reports
+            if args.command == "report":
+                return {"substeps": reports.substeps_report,
+                        "convergence": reports.convergence_report,
+                        "evolution": reports.evolution_report,
+                        "stability": reports.stability_report}[args.report](args)
+            if args.render is not None:
+                return reports.render_benchmark(args)
+            return reports.benchmark(args)
         if args.command == "plot":
             return _plot(args)
-        if args.command == "benchmark":
-            return render_benchmark(args) if args.render is not None else benchmark(args)
         if args.command == "render":
             return _render(args)
         if args.command == "export":
