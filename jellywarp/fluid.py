@@ -20,6 +20,7 @@ from jellywarp.kernels import operators as KO
 from jellywarp.kernels.structs import Grid, Pattern
 from jellywarp.numerics import ghost_layers
 from jellywarp.poisson import assemble_canonical, build_pattern
+from jellywarp.reference import taylor_green_velocity
 from jellywarp.scene import Scene
 
 
@@ -57,7 +58,6 @@ def lattice_neighbour_count(radius: float) -> int:
 def initial_velocity(scene: Scene, x: np.ndarray) -> np.ndarray:
     """(N, 2) initial node velocities [m/s]."""
     if scene.initial.velocity == "taylor_green":
-        from jellywarp.reference import taylor_green_velocity
         return taylor_green_velocity(x, 0.0, scene)
     u = np.zeros_like(x)
     if scene.initial.velocity == "uniform":
