@@ -200,6 +200,7 @@ def fitness_figure(evo: dict):
     """The population's best, mean and worst fitness against generation, and the initial
     creature's (generation -1, a star and a dotted line across)."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     scene, g = evo["scene"], evo["generations"]
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
     for key, style in (("best", "o-"), ("mean", "s--"), ("worst", "v:")):
@@ -210,6 +211,7 @@ def fitness_figure(evo: dict):
         ax.axhline(f0, color="0.4", ls=":", lw=0.8)
         ax.plot([-1], [f0], "*", color="k", markersize=9,
                 label=f"initial creature ({f0:.4g}), generation -1")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel(f"fitness (eq. 13, {scene.fitness.normalise} scale)")
     ax.set_title(f"{scene.name}: {evo['optimizer']}, population's fitness")
@@ -250,6 +252,7 @@ def genes_figure(evo: dict):
     its fitness on one scale (the colour bar), the infeasible as red crosses."""
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
+    from matplotlib.ticker import MaxNLocator
     scene, names, creatures = evo["scene"], evo["names"], evo["creatures"]
     fig, axes = plt.subplots(len(names), 1, figsize=(7.2, 1.8 * len(names) + 0.6), dpi=110,
                              sharex=True, squeeze=False, layout="constrained")
@@ -264,6 +267,7 @@ def genes_figure(evo: dict):
         ax.set_ylabel(name, fontsize=7)
     fig.colorbar(dots, ax=axes[:, 0].tolist(),
                  label=f"fitness (eq. 13, {scene.fitness.normalise} scale)")
+    axes[-1, 0].xaxis.set_major_locator(MaxNLocator(integer=True))
     axes[-1, 0].set_xlabel("generation (-1: the initial creature)")
     axes[0, 0].set_title(f"{scene.name}: genes over the generations (colour: fitness)")
     if (~ok).any():

@@ -8,14 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from jellywarp.cli import _parser, main
+from jellywarp.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = ROOT / "scenes" / "aurelia_small.toml"
 
 
 def _commands(parser, name="jellywarp"):
-    """(name, parser) of the parser and of every command and sub-command under it."""
+    """(name, parser) of the parser and of every command and sub-command under it (argparse has
+    no public way to walk its actions: ``_actions`` and ``_SubParsersAction`` are what it has)."""
     yield name, parser
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
@@ -29,7 +30,7 @@ def test_the_top_level_help_is_whole_plain_text_and_lists_the_exit_statuses(caps
     assert done.value.code == 0
     text = capsys.readouterr().out
     assert "``" not in text and "`" not in text
-    description = _parser().description
+    description = build_parser().description
     assert description.rstrip().endswith(".") and "jellywarp COMMAND --help" in description
     for command in ("run", "sweep", "evolve", "report", "plot", "render", "export", "benchmark"):
         assert re.search(rf"^\s+{command}\s+\S", text, re.M), command   # listed with its text
@@ -43,7 +44,7 @@ def test_the_top_level_help_is_whole_plain_text_and_lists_the_exit_statuses(caps
 
 def test_every_option_of_every_command_has_a_help_text():
     seen = set()
-    for name, parser in _commands(_parser()):
+    for name, parser in _commands(build_parser()):
         seen.add(name)
         if name != "jellywarp":
             assert parser.description, f"{name}: no description atop its --help"
@@ -70,7 +71,7 @@ def test_the_exit_statuses_are_what_the_help_says(tmp_path, capsys):
 
 def test_every_set_option_says_where_the_keys_are_listed():
     sets = 0
-    for name, parser in _commands(_parser()):
+    for name, parser in _commands(build_parser()):
         for action in parser._actions:
             if "--set" in action.option_strings:
                 sets += 1
@@ -92,7 +93,7 @@ def bell_run(tmp_path_factory):
 
 
 def test_plot_names_a_bell_runs_pngs_after_out(bell_run, tmp_path, capsys):
-    help_text = next(a.help for n, p in _commands(_parser()) if n == "jellywarp plot"
+    help_text = next(a.help for n, p in _commands(build_parser()) if n == "jellywarp plot"
                      for a in p._actions if "--out" in a.option_strings)
     assert "X_bell_velocity.png" in help_text and "X_vorticity.png" in help_text
     assert main(["plot", str(bell_run), "--out", str(tmp_path / "swim.png")]) == 0
