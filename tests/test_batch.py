@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 import warp as wp
 
-from jellywarp.batch import FIELDS, Batch
+from jellywarp.batch import Batch
 from jellywarp.cli import main
+from jellywarp.records import COLUMN
 from jellywarp.reports import stroke_variants
 from jellywarp.run import creature_of, run_batch
 from jellywarp.scene import load_scene, with_value
+from jellywarp.view import CreatureView
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = ROOT / "scenes" / "aurelia_small.toml"
@@ -30,9 +32,10 @@ def _creatures(count, end=0.2):
 
 
 def _final(batch, b):
-    return dict(u=batch.velocity(b), p=batch.node_pressure(b), active=batch.active_nodes(b),
-                y=batch.body.y.numpy()[b], v=batch.body.v.numpy()[b],
-                steps=batch.step_count.numpy()[b], sums=batch.sums.numpy()[b])
+    view, body = CreatureView(batch, b), batch.bodies.body
+    return dict(u=view.velocity(), p=view.pressure(), active=view.active_nodes(),
+                y=body.y.numpy()[b], v=body.v.numpy()[b],
+                steps=batch.state.step_count.numpy()[b], sums=batch.state.sums.numpy()[b])
 
 
 def test_a_creature_in_a_batch_of_16_does_exactly_what_it_does_alone():
@@ -70,8 +73,8 @@ def test_a_creature_that_fails_is_frozen_and_the_others_go_on(tmp_path):
 
     def watch(b, view, record):
         if b == 0 and record.step == 1:   # the step after the middle creature failed
-            failed["u"] = view.batch.velocity(1)
-            failed["y"] = view.batch.body.y.numpy()[1]
+            failed["u"] = CreatureView(view.batch, 1).velocity()
+            failed["y"] = view.batch.bodies.body.y.numpy()[1]
 
     summaries, batch = run_batch(scenes, dirs, progress=False, on_step=watch)
     assert summaries[1].error.startswith("step 1, t = 0.2 s: CFL number")
@@ -81,11 +84,13 @@ def test_a_creature_that_fails_is_frozen_and_the_others_go_on(tmp_path):
         assert "CFL" in f.attrs["stopped"] and f["steps/time"].shape == (0,)
         assert f["frames/time"][-1] == pytest.approx(0.2)
         np.testing.assert_array_equal(f["frames/fluid/u"][-1], failed["u"])
-    np.testing.assert_array_equal(batch.velocity(1), failed["u"])
-    assert batch.body.y.numpy()[1] == failed["y"] and batch.step_count.numpy()[1] == 1
+    np.testing.assert_array_equal(CreatureView(batch, 1).velocity(), failed["u"])
+    assert (batch.bodies.body.y.numpy()[1] == failed["y"]
+            and batch.state.step_count.numpy()[1] == 1)
     for b in (0, 2):
         alone, single = run_batch([scenes[b]], progress=False)
-        np.testing.assert_array_equal(single.velocity(0), batch.velocity(b))
+        np.testing.assert_array_equal(CreatureView(single, 0).velocity(),
+                                      CreatureView(batch, b).velocity())
         assert alone[0].swim["distance"] == summaries[b].swim["distance"]
         with h5py.File(dirs[b] / "run.h5", "r") as f:
             assert f.attrs["stopped"] == "" and f.attrs["distance"] == summaries[b].swim["distance"]
@@ -106,17 +111,18 @@ def test_the_grid_follows_each_body_its_own_way_as_it_would_alone():
     batch = Batch(scene, bodies)
     for _ in range(12):
         batch.step()
-    shift = batch.body.shift.numpy()
+    shift = batch.bodies.body.shift.numpy()
     assert shift[0] >= 2 * h and shift[1] <= -2 * h
     rows = batch.history_rows_of(0, 12)
-    y = batch.body.y.numpy() + shift
-    np.testing.assert_allclose(rows[:, -1, len(FIELDS)], y, rtol=1e-12)
+    y = batch.bodies.body.y.numpy() + shift
+    np.testing.assert_allclose(rows[:, -1, COLUMN["body_y"]], y, rtol=1e-12)
     for b in (0, 1):
         alone = Batch(scene, [bodies[b]])
         for _ in range(12):
             alone.step()
-        np.testing.assert_array_equal(alone.velocity(0), batch.velocity(b))
-        np.testing.assert_array_equal(alone.active_nodes(0), batch.active_nodes(b))
+        mine, single = CreatureView(batch, b), CreatureView(alone, 0)
+        np.testing.assert_array_equal(single.velocity(), mine.velocity())
+        np.testing.assert_array_equal(single.active_nodes(), mine.active_nodes())
         np.testing.assert_array_equal(alone.history_rows_of(0, 12)[0], rows[b])
 
 
@@ -172,14 +178,20 @@ def test_a_step_allocates_nothing():
 
 
 def _arrays(batch):
-    """Every device array of a batch, its model and its structs, by name."""
-    found = {}
-    sources = [("", vars(batch)), ("model.", vars(batch.model))]
+    """Every device array of a batch by name: its own, its state's, its work arrays', its
+    bodies' (and their structs Body, Wall, Stroke), its model's and its solver's. Not walked,
+    as they only hold references to arrays walked here: state.body (the bodies' state arrays by
+    checkpoint name) and the structs gathered for launches (batch.grid, batch.counters,
+    bodies.presence, bodies.presence_next)."""
     from jellywarp.kernels import bell as KB
+    found = {}
+    sources = [("", vars(batch)), ("state.", vars(batch.state)), ("work.", vars(batch.work)),
+               ("bodies.", vars(batch.bodies)), ("model.", vars(batch.model)),
+               ("solver.", vars(batch.solver))]
     for name, cls in (("body", KB.Body), ("wall", KB.Wall), ("stroke", KB.Stroke)):
-        struct = getattr(batch, name, None)
+        struct = getattr(batch.bodies, name, None)
         if struct is not None:
-            sources.append((f"{name}.", {k: getattr(struct, k) for k in cls.vars}))
+            sources.append((f"bodies.{name}.", {k: getattr(struct, k) for k in cls.vars}))
     for prefix, items in sources:
         for key, value in items.items():
             if isinstance(value, wp.array) and value.size:
@@ -187,23 +199,47 @@ def _arrays(batch):
     return found
 
 
+def _aliases(batch):
+    """The names meant to hold (part of) another name's memory, and whose: eq. 9's right sides
+    and solutions of P_a and P_b (slices of work.rhs and work.sol along k), the flat views the
+    hash grid reads, the pressure's body velocity (the body's own), the residual every solve
+    returns (the solver's), a body's eq. 9 values (the bodies'), and the values the solver
+    last factored (the batch's)."""
+    out = {"work.rhs_a": "work.rhs", "work.rhs_b": "work.rhs",
+           "work.sol_a": "work.sol", "work.sol_b": "work.sol",
+           "bodies.v_pressure": "bodies.body.v_pressure",
+           "residual": "solver.residual", "solver._device_values": "values"}
+    for name in ("x_moved", "u_moved", "moved_points"):
+        out[f"work.{name}_flat"] = f"work.{name}"
+    if batch.bodies.values is not None:
+        out["values"] = "bodies.values"
+    return out
+
+
 @pytest.mark.parametrize("kind", ["bell", "fluid"])
 def test_no_buffer_exists_twice(kind):
-    """No two names hold the same memory, but the flat views the hash grid reads and the
-    pressure's body velocity (the body's own)."""
+    """No two names hold the same memory, but the expected aliases (``_aliases``), each of which
+    lies inside the memory of the name it stands for."""
     if kind == "bell":
         scenes = _creatures(2)
         batch = Batch(scenes[0], [creature_of(s) for s in scenes])
     else:
         scene = load_scene(ROOT / "scenes" / "cavity.toml", ["domain.resolution=[12, 12]"])
         batch = Batch(scene, [creature_of(scene)])
+    batch.step()   # the solver holds what it factored
+    arrays, aliases = _arrays(batch), _aliases(batch)
     owners = {}
-    for name, array in _arrays(batch).items():
-        if name.endswith("_flat") or name == "v_pressure":
+    for name, array in arrays.items():
+        if name in aliases:
+            owner = arrays[aliases[name]]
+            assert owner.ptr <= array.ptr < owner.ptr + owner.capacity, (name, aliases[name])
             continue
         owners.setdefault(array.ptr, []).append(name)
     shared = [names for names in owners.values() if len(names) > 1]
     assert not shared, shared
+    body = ("bodies.", "bodies.body.", "bodies.wall.", "bodies.stroke.") if kind == "bell" else ()
+    for prefix in ("state.", "work.", "model.", "solver.") + body:   # the walk reached them all
+        assert any(name.startswith(prefix) for name in arrays), prefix
 
 
 def test_a_fluid_scene_builds_and_compiles_nothing_of_a_bell(tmp_path):
@@ -212,14 +248,18 @@ import warp as wp
 wp.config.log_level = wp.LOG_WARNING
 from jellywarp.run import run_scene
 from jellywarp.scene import load_scene
-from jellywarp.kernels import bell as KB, fluid as K
+from jellywarp.kernels import bell as KB, remap as KR
 summary, view = run_scene(load_scene({str(ROOT / 'scenes' / 'cavity.toml')!r},
                           ["domain.resolution=[10, 10]", "time.end=0.2"]), None, progress=False)
 b = view.batch
-assert not b.has_body and b.cut.size == 0 and b.values is None and b.active.size == 0
-assert not hasattr(b, "body") and not hasattr(b, "stroke") and not hasattr(b, "wall")
-assert b.samples == b.N + b.G
-assert K.remap_mls2.module.execs, "the fluid module was not loaded"
+body = b.bodies
+assert not view.has_body and body.values is None
+for presence in (body.presence, body.presence_next):
+    assert presence.cut.size == 0 and presence.active.size == 0 and presence.distance.size == 0
+for name in ("body", "stroke", "wall"):
+    assert not hasattr(b, name) and not hasattr(body, name), name
+assert body.samples == 0 and b.work.samples == b.N + b.G
+assert KR.remap_mls2.module.execs, "the fluid module was not loaded"
 assert not KB.classify_nodes.module.execs, "the bell module was compiled"
 print("ok")
 """
@@ -240,8 +280,9 @@ def test_the_batched_step_runs_on_each_device(device):
         for _ in range(4):
             bell.step()
             fluid.step()
-        assert (bell.status.numpy() == 0).all() and (fluid.status.numpy() == 0).all()
-        results[dev] = (bell.velocity(1), bell.body.y.numpy().copy(), fluid.velocity(0))
+        assert (bell.state.status.numpy() == 0).all() and (fluid.state.status.numpy() == 0).all()
+        results[dev] = (CreatureView(bell, 1).velocity(), bell.bodies.body.y.numpy().copy(),
+                        CreatureView(fluid, 0).velocity())
     for a, b in zip(results["cpu"], results[device]):
         assert np.isfinite(b).all()
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * np.abs(a).max())

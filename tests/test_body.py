@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from jellywarp import stroke as strokes
-from jellywarp.batch import BODY_FIELDS, FIELDS, Batch, Creature
+from jellywarp.batch import Batch, Creature
+from jellywarp.records import COLUMN
 from jellywarp.scene import load_scene
+from jellywarp.view import CreatureView
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 R, BOX = 0.025, 0.2
@@ -34,12 +36,11 @@ def test_cylinder_added_mass_in_a_box(device):
     V1 = m V0 / (m + m_a), within 5%."""
     v0 = 0.01
     batch = _cylinder(50, device, v0=v0)
-    batch.placement()
-    batch.predictor()
-    batch.pressure()
-    added = float(batch.body.added_mass.numpy()[0])
-    v1 = float(batch.body.v_implicit.numpy()[0])
-    mass = float(batch.body.mass.numpy()[0])
+    batch.advance_to("pressure")
+    body = batch.bodies.body
+    added = float(body.added_mass.numpy()[0])
+    v1 = float(body.v_implicit.numpy()[0])
+    mass = float(body.mass.numpy()[0])
     free = 1000.0 * np.pi * R**2
     expected = free * strokes.confinement_factor(R, BOX)
     assert batch.residual.numpy()[0] < 1e-10
@@ -50,10 +51,8 @@ def test_cylinder_added_mass_in_a_box(device):
     assert v1 == pytest.approx(mass * v0 / (mass + expected), rel=0.05)
     # at rest in still water nothing moves
     rest = _cylinder(50, device, v0=0.0)
-    rest.placement()
-    rest.predictor()
-    rest.pressure()
-    assert rest.body.v_implicit.numpy()[0] == 0.0 and not rest.p_next.numpy().any()
+    rest.advance_to("pressure")
+    assert rest.bodies.body.v_implicit.numpy()[0] == 0.0 and not rest.work.p_next.numpy().any()
 
 
 def test_the_reaction_force_balances_the_waters_pressure_momentum(device):
@@ -66,18 +65,14 @@ def test_the_reaction_force_balances_the_waters_pressure_momentum(device):
     def momenta(reaction, periodic=True):
         sets = ["domain.periodic=[true,true]"] if periodic else []
         batch = _cylinder(50, device, v0=0.01, reaction=reaction, sets=sets)
-        batch.placement()
-        batch.predictor()
-        batch.pressure()
-        batch.projection()
-        active = batch.active.numpy()[0]
+        batch.advance_to("projection")
+        active = batch.bodies.active.numpy()[0]
         area = float(batch.model.cell_area) * batch.model.rho
-        n = batch.N
-        water = area * np.sum((batch.u_proj.numpy()[0, :n, 1] - batch.u_star.numpy()[0, :n, 1])
+        n, w, bell = batch.N, batch.work, batch.bodies.body
+        water = area * np.sum((w.u_proj.numpy()[0, :n, 1] - w.u_star.numpy()[0, :n, 1])
                               * active)
-        body = float(batch.body.mass.numpy()[0]) * (float(batch.body.v_implicit.numpy()[0])
-                                                    - 0.01)
-        return water, body, float(batch.body.added_mass.numpy()[0])
+        body = float(bell.mass.numpy()[0]) * (float(bell.v_implicit.numpy()[0]) - 0.01)
+        return water, body, float(bell.added_mass.numpy()[0])
 
     water, body, _ = momenta(True)
     assert abs(body) > 1e-4 and abs(water + body) < 1e-12 * abs(body)
@@ -94,15 +89,15 @@ def test_body_nodes_and_pairs(device, band):
     inactive; every pair of an inactive node, and every pair of an active node to an inactive
     one, is cut."""
     batch = _cylinder(50, device, sets=[f"method.inactive_band={band}"])
-    batch.placement()
+    batch.advance_to("placement")
     m = batch.model
     x = m.nodes
     r = np.linalg.norm(x - 0.1, axis=1)
-    act = batch.active_nodes(0)
+    act = CreatureView(batch, 0).active_nodes()
     assert not act[r < R].any() and act[r > R + band * m.h + 1e-4].all()
     # the polygon's edges lie within 2e-4 m inside the circle: nodes nearer than the band are out
     assert not act[(r > R) & (r < R + band * m.h - 2e-4)].any()
-    nbr, count, cut = m.nbr.numpy(), m.count.numpy(), batch.cut.numpy()[0]
+    nbr, count, cut = m.nbr.numpy(), m.count.numpy(), batch.bodies.cut.numpy()[0]
     for i in range(batch.N):
         js = nbr[i, : count[i]]
         kept = cut[i, : count[i]] == 0
@@ -122,11 +117,11 @@ def test_struck_cylinder_coasts_and_no_particle_enters_it(device):
     for _ in range(20):
         batch.step()
     rec = _records(batch)
-    col = {name: k for k, name in enumerate(FIELDS + BODY_FIELDS)}
+    col = COLUMN
     v = rec[:, col["body_v"]]
-    mass = float(batch.body.mass.numpy()[0])
+    mass = float(batch.bodies.body.mass.numpy()[0])
     expected_v1 = mass * 0.01 / (mass + 1000.0 * np.pi * R**2 * strokes.confinement_factor(R, BOX))
-    assert len(v) == 20 and batch.fault_message(0) is None
+    assert len(v) == 20 and CreatureView(batch, 0).fault_message() is None
     assert v[0] == pytest.approx(expected_v1, rel=0.05)
     assert np.abs(np.diff(v[1:])).max() < 0.04 * v[0]
     assert 0.8 * v[0] < v[-1] < v[0]
@@ -138,7 +133,8 @@ def test_a_body_at_rest_in_still_water_stays_and_leaves_the_water_still(device):
     batch = _cylinder(40, device, dt=0.1, steps=10)
     for _ in range(10):
         batch.step()
-    assert abs(_records(batch)[-1, len(FIELDS)]) < 1e-6 and np.abs(batch.velocity(0)).max() < 1e-6
+    assert abs(_records(batch)[-1, COLUMN["body_y"]]) < 1e-6
+    assert np.abs(CreatureView(batch, 0).velocity()).max() < 1e-6
 
 
 @pytest.mark.parametrize("wall", ["no_slip", "slip"])
@@ -146,17 +142,16 @@ def test_wall_samples_carry_the_wall_velocity_unless_the_wall_slips(device, wall
     """method.body_wall: no_slip puts one remap sample of the wall's velocity at each wall
     element (here the struck cylinder's V, e_y); slip puts none."""
     batch = _cylinder(50, device, v0=0.01, sets=[f"method.body_wall={wall}"])
-    for phase in (batch.placement, batch.predictor, batch.pressure, batch.projection,
-                  batch.move):
-        phase()
+    batch.advance_to("move")
     first = batch.N + batch.G
-    x = batch.x_moved.numpy()[0, first:]
-    u = batch.u_moved.numpy()[0, first:]
-    count = batch.tables[0].wall_count[0]
+    x = batch.work.x_moved.numpy()[0, first:]
+    u = batch.work.u_moved.numpy()[0, first:]
+    count = batch.bodies.tables[0].wall_count[0]
     if wall == "slip":
         assert (x > 1e8).all()
     else:
-        r = np.linalg.norm(x[:count] - (0.1, 0.1 + float(batch.body.y.numpy()[0])), axis=1)
+        r = np.linalg.norm(x[:count] - (0.1, 0.1 + float(batch.bodies.body.y.numpy()[0])), axis=1)
         assert np.abs(r - R).max() < 2e-4 and (x[count:] > 1e8).all()
-        np.testing.assert_allclose(u[:count, 1], float(batch.body.v.numpy()[0]), rtol=1e-12)
+        np.testing.assert_allclose(u[:count, 1], float(batch.bodies.body.v.numpy()[0]),
+                                   rtol=1e-12)
         np.testing.assert_allclose(u[:count, 0], 0.0, atol=1e-15)

@@ -17,6 +17,7 @@ from jellywarp.fluid import FluidModel
 from jellywarp.run import creature_of, run_scene
 from jellywarp.scene import load_scene
 from jellywarp.validation import ModeAmplitude, measure
+from jellywarp.view import CreatureView
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 
@@ -51,6 +52,7 @@ def test_pressure_matrix_is_the_laplacian_kernel(device):
     the border pins the level (row and column N: the constant c on every node)."""
     import warp as wp
     from jellywarp.kernels import fluid as K
+    from jellywarp.kernels import operators as KO
     model = FluidModel(scene("poiseuille", "domain.resolution=[6, 12]"), device)
     pat, n = model.pattern, model.N
     full = sp.csr_matrix((pat.canonical, pat.columns, pat.row_start), shape=(n + 1, n + 1))
@@ -69,8 +71,7 @@ def test_pressure_matrix_is_the_laplacian_kernel(device):
                    dtype=wp.vec2d, device=device)
     out = wp.zeros((1, n), dtype=wp.vec2d, device=device)
     no_cut = wp.zeros((0, 0, 0), dtype=wp.uint8, device=device)
-    wp.launch(K.laplacian, (1, n), [model.x, model.re, model.nbr, model.count, no_cut, model.n0,
-                                    model.lam, vec, out], device=device)
+    wp.launch(KO.laplacian, (1, n), [model.grid_struct(), no_cut, vec, out], device=device)
     np.testing.assert_allclose(lap @ phi, out.numpy()[0, :, 0], rtol=1e-10, atol=1e-8)
 
 
@@ -113,10 +114,11 @@ def test_periodic_sides_carry_a_field_like_the_interior():
     batch = Batch(sc, [creature_of(sc)])
     x = batch.model.nodes
     u = np.stack([np.ones(batch.N), 0.01 * np.sin(2 * np.pi * x[:, 0])], axis=1)
-    batch.u.assign(np.concatenate([u, np.zeros((batch.G, 2))])[None])
+    batch.state.u.assign(np.concatenate([u, np.zeros((batch.G, 2))])[None])
     batch.step()
     dt = batch.creatures[0].dt
-    err = np.abs(batch.velocity(0)[:, 1] - 0.01 * np.sin(2 * np.pi * (x[:, 0] - dt)))
+    v = CreatureView(batch, 0).velocity()[:, 1]
+    err = np.abs(v - 0.01 * np.sin(2 * np.pi * (x[:, 0] - dt)))
     column = np.arange(batch.N) % 32
     side = (column == 0) | (column == 31)
     assert err[side].max() < 2.0 * err[~side].max(), (err[side].max(), err[~side].max())

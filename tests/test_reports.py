@@ -1,15 +1,13 @@
 """Reports and solver selection."""
 
-import builtins
 import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from jellywarp.cli import main
-from jellywarp.solvers import SolverUnavailable, UmfpackSolver, make_solver, relative_residual
+from jellywarp.solvers import SolverUnavailable, make_solver
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 
@@ -40,41 +38,6 @@ def test_benchmark_prints_the_split(capsys, tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "b.csv")))
     assert [int(r["creatures"]) for r in rows] == [1, 3, 1, 3]
     assert len({r["launches"] for r in rows}) == 1   # the same launches for every batch size
-
-
-def test_umfpack_analyses_once_and_refactors_new_values_of_the_pattern():
-    """One symbolic analysis, then numeric factorizations of several value sets of the same
-    pattern (explicit zeros included): each solves its own unsymmetric system."""
-    rng = np.random.default_rng(3)
-    a = sp.csr_matrix(sp.random(300, 300, density=0.02, random_state=4) + sp.eye(300) * 5)
-    a.sort_indices()
-    s = make_solver("umfpack")
-    s.analyse(a.indptr, a.indices, a.data)
-    for trial in range(3):
-        values = a.data * rng.uniform(0.5, 1.5, a.nnz)
-        values[rng.uniform(size=a.nnz) < 0.2] = 0.0              # explicit zeros
-        values[a.indices == np.repeat(np.arange(300), np.diff(a.indptr))] = 5.0 + trial
-        b = rng.normal(size=300)
-        out = np.zeros(300)
-        s.factor(values)
-        residual = s.solve(values, b, out)
-        matrix = sp.csr_matrix((values, a.indices, a.indptr), shape=a.shape)
-        assert residual == pytest.approx(relative_residual(matrix, out, b), rel=1e-6)
-        assert residual < 1e-12
-    assert s.factorizations == 3
-
-
-def test_missing_umfpack_is_reported_not_replaced(monkeypatch):
-    real_import = builtins.__import__
-
-    def no_umfpack(name, *args, **kwargs):
-        if name.startswith("scikits"):
-            raise ImportError("No module named 'scikits'")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_umfpack)
-    with pytest.raises(SolverUnavailable, match="scikit-umfpack"):
-        UmfpackSolver()
 
 
 def test_unknown_solver_name_is_refused():

@@ -9,12 +9,14 @@ import pytest
 import warp as wp
 
 from jellywarp import stroke as strokes
-from jellywarp.batch import FIELDS, Batch, Creature
+from jellywarp.batch import Batch, Creature
 from jellywarp.bell import BellKinematics
 from jellywarp.kernels import bell as KB
-from jellywarp.kernels import fluid as K
+from jellywarp.kernels import layout as L
+from jellywarp.records import COLUMN
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
+from jellywarp.view import CreatureView
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 SMALL = SCENES / "aurelia_small.toml"
@@ -44,14 +46,14 @@ def test_a_struck_rigid_bell_shares_its_momentum_with_the_water(device):
     bell = Creature(0.01, 1, strokes.rigid(rest, 0.5 * h), origin=scene.bell.position, v0=0.01)
     batch = Batch(scene, [bell], device)
     batch.step()
-    v1 = batch.history_rows_of(0, 1)[0, 0, len(FIELDS) + 1]
-    act = batch.active_nodes(0)
-    u = batch.u_proj.numpy()[0, : batch.N][act]
+    v1 = batch.history_rows_of(0, 1)[0, 0, COLUMN["body_v"]]
+    act = CreatureView(batch, 0).active_nodes()
+    u = batch.work.u_proj.numpy()[0, : batch.N][act]
     energy = 0.5 * 1000.0 * (u**2).sum() * h**2
     added = 2 * energy / v1**2
-    mass = float(batch.body.mass.numpy()[0])
+    mass = float(batch.bodies.body.mass.numpy()[0])
     assert 5 < added / mass < 20
-    assert batch.body.added_mass.numpy()[0] == pytest.approx(added, rel=0.1)
+    assert batch.bodies.body.added_mass.numpy()[0] == pytest.approx(added, rel=0.1)
     assert v1 == pytest.approx(mass * 0.01 / (mass + added), rel=0.05)
 
 
@@ -79,7 +81,7 @@ def _placed_cylinder(n, centre, device, radius=0.025, sets=()):
     body = Creature(1.0, 1, strokes.rigid(strokes.circle(radius, 64), 0.5 * 0.2 / n),
                     origin=centre)
     batch = Batch(scene, [body], device)
-    batch.placement()
+    batch.advance_to("placement")
     return batch
 
 
@@ -89,17 +91,18 @@ def _paper_force(batch, p, u):
     dev, m = batch.device, batch.model
     ext = np.concatenate([p, np.zeros(batch.G + 1)])
     pressure = wp.array(ext[None], dtype=wp.float64, device=dev)
-    batch.acc.zero_()
-    wp.launch(KB.wall_pressure_force, (1, batch.mw),
-              [batch.wall, pressure, pressure, batch.stroke, batch.step_count, batch.body,
-               batch.status, batch.acc], device=dev)
-    force_wall = float(batch.acc.numpy()[0, K.ACC_FORCE_A])
-    wp.launch(KB.paper_wall_force, (1, batch.mw),
-              [batch.wall, m.x, wp.array(u[None], dtype=wp.vec2d, device=dev), pressure,
-               batch.stroke, batch.step_count, batch.body, float(m.re_base), m.h, m.rho,
-               batch.status, batch.acc], device=dev)
-    acc = batch.acc.numpy()[0]
-    return acc[K.ACC_PAPER_PRESSURE], acc[K.ACC_PAPER_VISCOUS], force_wall
+    batch.work.acc.zero_()
+    wp.launch(KB.wall_pressure_force, (1, batch.bodies.mw),
+              [batch.bodies.wall, pressure, pressure, batch.bodies.stroke,
+               batch.state.step_count, batch.bodies.body, batch.state.status, batch.work.acc],
+              device=dev)
+    force_wall = float(batch.work.acc.numpy()[0, L.ACC_FORCE_A])
+    wp.launch(KB.paper_wall_force, (1, batch.bodies.mw),
+              [batch.bodies.wall, m.x, wp.array(u[None], dtype=wp.vec2d, device=dev), pressure,
+               batch.bodies.stroke, batch.state.step_count, batch.bodies.body, float(m.re_base),
+               m.h, m.rho, batch.state.status, batch.work.acc], device=dev)
+    acc = batch.work.acc.numpy()[0]
+    return acc[L.ACC_PAPER_PRESSURE], acc[L.ACC_PAPER_VISCOUS], force_wall
 
 
 @pytest.mark.parametrize("centre", [(0.1, 0.1), (0.1013, 0.1031)])   # on and off lattice symmetry
@@ -111,20 +114,20 @@ def test_the_paper_force_matches_a_numpy_transcription_and_archimedes(centre, de
     implicit update (+5.8 to +6.7%); a uniform pressure pushes with nothing."""
     radius = 0.025
     batch = _placed_cylinder(50, centre, device, radius)
-    table, m = batch.tables[0], batch.model
+    table, m = batch.bodies.tables[0], batch.model
     mw = table.wall_count[0]
     rng = np.random.default_rng(3)
     p = rng.normal(size=batch.N)
     u = rng.normal(scale=0.01, size=(batch.N + batch.G, 2))
     wall_v = np.zeros(table.wall_v.shape)
     wall_v[0, :mw] = rng.normal(scale=0.01, size=(mw, 2))
-    batch.stroke.wall_v = wp.array(wall_v[None], dtype=wp.vec2d, device=batch.device)
+    batch.bodies.stroke.wall_v = wp.array(wall_v[None], dtype=wp.vec2d, device=batch.device)
     fp, fv, _ = _paper_force(batch, p, u)
     # NumPy transcription
     re, h, rho, c = m.re_base, m.h, m.rho, 1.0
     x = m.nodes
-    idx, cnt = batch.wall.index.numpy()[0], batch.wall.count.numpy()[0]
-    psi = batch.wall.psi.numpy()[0]
+    idx, cnt = batch.bodies.wall.index.numpy()[0], batch.bodies.wall.count.numpy()[0]
+    psi = batch.bodies.wall.psi.numpy()[0]
     ref_p = ref_v = 0.0
     for k in range(mw):
         js = idx[k, : cnt[k]]
@@ -168,8 +171,8 @@ def test_linear_wall_weights_push_with_archimedes(n, device):
         force_wall = _paper_force(batch, hydrostatic, still)[2]
         assert force_wall == pytest.approx(archimedes, rel=0.005)
         assert abs(_paper_force(batch, np.full(batch.N, 100.0), still)[2]) < 1e-9
-        count = batch.wall.count.numpy()[0]
-        psi = batch.wall.psi.numpy()[0]
+        count = batch.bodies.wall.count.numpy()[0]
+        psi = batch.bodies.wall.psi.numpy()[0]
         used = count > 0
         np.testing.assert_allclose([psi[e, :count[e]].sum() for e in np.flatnonzero(used)], 1.0)
         assert (psi >= 0).all()   # the flux's weights stay Shepard's

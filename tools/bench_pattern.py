@@ -34,10 +34,13 @@ for label, overrides in CASES:
     scene = load_scene(CAVITY, ["domain.resolution=[100,100]"] + overrides)
     p = FluidModel(scene, "cpu").pattern
     solver = make_solver("umfpack")
-    solver.analyse(p.row_start, p.columns, p.canonical)
+    solver.analyse(p, "cpu", 1, 1, 1)   # a batch of one, one right side, one value set
     rhs = np.random.default_rng(0).normal(size=p.size)
     rhs[-1] = 0.0
-    out = np.zeros(p.size)
-    factor = timed(lambda: solver.factor(p.canonical))
-    solve = timed(lambda: solver.solve(p.canonical, rhs, out))
+    values = wp.array(p.canonical[None], dtype=wp.float64, device="cpu")
+    running = wp.ones(1, dtype=wp.int32, device="cpu")
+    rhs = wp.array(rhs[None, None], dtype=wp.float64, device="cpu")
+    out = wp.zeros((1, 1, p.size), dtype=wp.float64, device="cpu")
+    factor = timed(lambda: solver.factor(values, running))
+    solve = timed(lambda: solver.solve(rhs, out, running))
     print(f"{label:40} {p.nnz:>8} {p.nnz / p.size:>8.1f} {1e3 * factor:>10.1f} {1e3 * solve:>9.2f}")
