@@ -11,7 +11,7 @@ import warp as wp
 from jellywarp import stroke as strokes
 from jellywarp.batch import Batch, Creature
 from jellywarp.bell import BellKinematics
-from jellywarp.kernels import bell as KB
+from jellywarp.kernels import bell_coupling as KC
 from jellywarp.kernels import layout as L
 from jellywarp.records import COLUMN
 from jellywarp.run import run_scene
@@ -92,15 +92,15 @@ def _paper_force(batch, p, u):
     ext = np.concatenate([p, np.zeros(batch.G + 1)])
     pressure = wp.array(ext[None], dtype=wp.float64, device=dev)
     batch.work.acc.zero_()
-    wp.launch(KB.wall_pressure_force, (1, batch.bodies.mw),
+    wp.launch(KC.wall_pressure_force, (1, batch.bodies.mw),
               [batch.bodies.wall, pressure, pressure, batch.bodies.stroke,
                batch.state.step_count, batch.bodies.body, batch.state.status, batch.work.acc],
               device=dev)
     force_wall = float(batch.work.acc.numpy()[0, L.ACC_FORCE_A])
-    wp.launch(KB.paper_wall_force, (1, batch.bodies.mw),
+    wp.launch(KC.paper_wall_force, (1, batch.bodies.mw),
               [batch.bodies.wall, m.x, wp.array(u[None], dtype=wp.vec2d, device=dev), pressure,
-               batch.bodies.stroke, batch.state.step_count, batch.bodies.body, float(m.re_base),
-               m.h, m.rho, batch.state.status, batch.work.acc], device=dev)
+               batch.bodies.stroke, batch.bodies.body, batch.bodies.params, batch.counters,
+               batch.work.acc], device=dev)
     acc = batch.work.acc.numpy()[0]
     return acc[L.ACC_PAPER_PRESSURE], acc[L.ACC_PAPER_VISCOUS], force_wall
 
