@@ -1,5 +1,5 @@
 """The fluid's static model: one node grid shared by a batch of creatures (paper sec. 4 and 6;
-DESIGN.md, "The step", items 2-7).
+docs/design.md, "One step").
 
 The hybrid method keeps its nodes on a fixed regular grid, so everything the operators need
 besides the fields is fixed per grid and built once here: the node and ghost positions, each

@@ -7,6 +7,8 @@ import dataclasses
 import typing
 from dataclasses import dataclass, field
 
+from jellywarp.solvers import BACKENDS
+
 
 def _key(default, doc, *, lo=None, hi=None, lo_open=False, choices=None, empty=False):
     """A scene key: default, one-line doc, allowed range [lo, hi] ((lo, hi] if lo_open) or names;
@@ -74,7 +76,7 @@ class Method:
 
 @dataclass(frozen=True)
 class Solver:
-    name: str = _key("umfpack", "pressure solver backend", choices=("umfpack",))
+    name: str = _key("umfpack", "pressure solver backend", choices=tuple(BACKENDS))
 
 
 @dataclass(frozen=True)
