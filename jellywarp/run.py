@@ -267,8 +267,8 @@ def _write_checkpoint(folder: Path, batch, b: int, scene: Scene, writer, next_fr
     import os
     meta = dict(version=CHECKPOINT_VERSION, scene=scene_to_toml(scene), next_frame=next_frame,
                 seed=seed, scheduled=scheduled,
-                frames=int(writer.file["frames/time"].shape[0]),
-                records=int(writer.file["steps/time"].shape[0]), device=str(batch.device))
+                frames=writer.frames_written(),
+                records=writer.records_written(), device=str(batch.device))
     tmp = folder / (CHECKPOINT + ".tmp.npz")
     np.savez(tmp, meta=np.array(json.dumps(meta)), **batch.checkpoint(b))
     os.replace(tmp, folder / CHECKPOINT)
@@ -321,7 +321,7 @@ def _resume(batch, scene: Scene, folder: Path, seed: int):
     except (OSError, KeyError, ValueError) as err:
         raise SceneError(f"--resume {folder}: run.h5 cannot be continued ({err}): start the run "
                          "again") from None
-    writer.file.attrs["scene"] = scene_to_toml(scene)
+    writer.store_scene(scene)
     return writer, [writer.records()], meta["next_frame"]
 
 
