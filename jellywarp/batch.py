@@ -147,10 +147,7 @@ class Batch:
         c.step, c.n_steps, c.dt, c.status = s.step_count, w.n_steps, w.dt, s.status
         c.fault, c.fault_value = s.fault, s.fault_value
         self.history_rows = self.work.history_rows
-        self.values = self.bodies.values
-        if self.values is None:   # the water alone: the uncut matrix, shared by the batch
-            self.values = wp.array(m.pattern.canonical[None], dtype=wp.float64,
-                                   device=self.device)
+        self.values = self.bodies.values   # (B, nnz), or (1, nnz) shared by the batch
         t1 = time.perf_counter()
         self.solver.analyse(m.pattern, self.device, self.B, self.bodies.rhs_count,
                             self.values.shape[0])
@@ -260,12 +257,14 @@ class Batch:
     # ---------------------------------------------------------------------------- the step
     def step(self) -> None:
         """Advance every running creature by its own dt: the phases in order."""
-        timer = self.timer
-        for name, actions in self.phases:
-            with timer.phase(name):
+        self._run(self.phases)
+        self.steps_taken += 1
+
+    def _run(self, phases) -> None:
+        for name, actions in phases:
+            with self.timer.phase(name):
                 for action in actions:
                     action()
-        self.steps_taken += 1
 
     def advance_to(self, phase: str) -> None:
         """Run this step's phases up to and including the last one called ``phase`` (for
@@ -274,10 +273,7 @@ class Batch:
         if phase not in names:
             raise ValueError(f"no phase {phase!r}; the phases: {', '.join(dict.fromkeys(names))}")
         last = len(names) - 1 - names[::-1].index(phase)
-        for name, actions in self.phases[: last + 1]:
-            with self.timer.phase(name):
-                for action in actions:
-                    action()
+        self._run(self.phases[: last + 1])
 
     # ---------------------------------------------------------------------------- checkpoints
     def checkpoint(self, b: int) -> dict:

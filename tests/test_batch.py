@@ -211,8 +211,7 @@ def _aliases(batch):
            "residual": "solver.residual", "solver._device_values": "values"}
     for name in ("x_moved", "u_moved", "moved_points"):
         out[f"work.{name}_flat"] = f"work.{name}"
-    if batch.bodies.values is not None:
-        out["values"] = "bodies.values"
+    out["values"] = "bodies.values"   # the batch's eq. 9 values are its bodies' (or the water's)
     return out
 
 
@@ -253,7 +252,8 @@ summary, view = run_scene(load_scene({str(ROOT / 'scenes' / 'cavity.toml')!r},
                           ["domain.resolution=[10, 10]", "time.end=0.2"]), None, progress=False)
 b = view.batch
 body = b.bodies
-assert not view.has_body and body.values is None
+assert not view.has_body and body.values.shape == (1, b.model.pattern.nnz)
+assert (body.values.numpy()[0] == b.model.pattern.canonical).all()   # the uncut matrix, shared
 for presence in (body.presence, body.presence_next):
     assert presence.cut.size == 0 and presence.active.size == 0 and presence.distance.size == 0
 for name in ("body", "stroke", "wall"):

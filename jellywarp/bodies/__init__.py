@@ -9,7 +9,8 @@ through named fields (empty arrays when there is no body):
     presence         kernels.structs.Presence now: the pairs it cuts, the water nodes, the
                      node distances to it, its contour (the operators and eq. 9 read it)
     presence_next    the same after this step's move (the remap and the record read it)
-    values           (B, nnz) eq. 9's values (its cut pairs and identity rows)
+    values           (V, nnz) eq. 9's values: one set per creature (its cut pairs and
+                     identity rows), or V = 1 shared by the batch
     v_pressure       (B,) the body velocity P_b is taken at (P = P_a + V P_b)
 
 and the sizes the step allocates for it: ``rhs_count`` right sides of eq. 9 per creature (1
@@ -42,12 +43,14 @@ class WaterOnly:
     rhs_count = 1
     samples = 0
     record_fields = 0
-    values = None           # the model's uncut matrix, shared by the batch (V = 1)
     values_change = False   # factored once per run
 
     def __init__(self, batch):
         self.presence = self.presence_next = empty_presence(batch.B, batch.device)
         self.v_pressure = wp.zeros(0, dtype=wp.float64, device=batch.device)
+        # the model's uncut matrix, one value set shared by the batch (V = 1)
+        self.values = wp.array(batch.model.pattern.canonical[None], dtype=wp.float64,
+                               device=batch.device)
 
     def state_arrays(self) -> dict:
         return {}

@@ -120,23 +120,28 @@ class Bells:
                     body_v=self.body.v, body_shift=self.body.shift)
 
     # ---------------------------------------------------------------------------- the phases
+    def _place(self, batch, ahead: int, contour, box):
+        """The contour at the step + ``ahead`` (0: now, 1: after the move) and its box."""
+        s = batch.state
+        return batch.kernel(KB.place_contour, (batch.B, self.contour_nodes),
+                            [self.stroke, s.step_count, ahead, self.body, s.status, contour, box])
+
+    def _classify(self, batch, contour, box, active, distance):
+        """The nodes' classification (water or not, distance) against ``contour``."""
+        return batch.kernel(KB.classify_nodes, (batch.B, batch.N),
+                            [batch.model.x, contour, box, self.margin, self.cutoff,
+                             batch.state.status, active, distance])
+
     def initial(self, batch) -> list:
         """Where each body is at t = 0: its contour, its nodes and their distance to it."""
-        m, B, N, s = batch.model, batch.B, batch.N, batch.state
-        return [batch.kernel(KB.place_contour, (B, self.contour_nodes),
-                             [self.stroke, s.step_count, 0, self.body, s.status, self.contour,
-                              self.box]),
-                batch.kernel(KB.classify_nodes, (B, N),
-                             [m.x, self.contour, self.box, self.margin, self.cutoff, s.status,
-                              self.active, self.distance])]
+        return [self._place(batch, 0, self.contour, self.box),
+                self._classify(batch, self.contour, self.box, self.active, self.distance)]
 
     def placement(self, batch) -> list:
         """The contour now, the neighbour pairs it cuts, its wall stencils, and eq. 9's values
         in their fixed pattern."""
         m, B, N, s = batch.model, batch.B, batch.N, batch.state
-        return [batch.kernel(KB.place_contour, (B, self.contour_nodes),
-                             [self.stroke, s.step_count, 0, self.body, s.status, self.contour,
-                              self.box]),
+        return [self._place(batch, 0, self.contour, self.box),
                 batch.kernel(KB.cut_pairs, (B, N),
                              [m.x, m.nbr, m.count, self.contour, self.reach, self.distance,
                               self.active, s.status, self.cut]),
@@ -184,9 +189,7 @@ class Bells:
         particles reflected off it, its wall samples after the real particles."""
         B, N, G, s, w = batch.B, batch.N, batch.G, batch.state, batch.work
         return [batch.kernel(KM.hide_inactive, (B, N), [self.active, s.status, w.x_moved]),
-                batch.kernel(KB.place_contour, (B, self.contour_nodes),
-                             [self.stroke, s.step_count, 1, self.body, s.status,
-                              self.contour_next, self.box_next]),
+                self._place(batch, 1, self.contour_next, self.box_next),
                 batch.kernel(KM.reflect_off_contour, (B, N),
                              [w.x_moved, w.u_moved, self.contour_next, self.box_next,
                               self.stroke, s.step_count, self.body, s.status, w.acc]),
@@ -196,10 +199,8 @@ class Bells:
 
     def classify_next(self, batch) -> list:
         """The nodes at the body's new place."""
-        m, s = batch.model, batch.state
-        return [batch.kernel(KB.classify_nodes, (batch.B, batch.N),
-                             [m.x, self.contour_next, self.box_next, self.margin, self.cutoff,
-                              s.status, self.active_next, self.distance_next])]
+        return [self._classify(batch, self.contour_next, self.box_next, self.active_next,
+                               self.distance_next)]
 
     def after_remap(self, batch) -> list:
         """The nodes under the body move with it; the particles that ended inside it counted."""

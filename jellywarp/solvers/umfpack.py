@@ -58,7 +58,7 @@ class UmfpackSolver:
         self._check(status, "symbolic analysis")
         self._free_numeric()
         self._numeric = [None] * value_sets
-        self._work = np.zeros(n)
+        self._correction = np.zeros(n)
         dev, f64 = self.device, dict(dtype=wp.float64, device=self.device)
         self.row_start = wp.array(self._row_start, dtype=wp.int32, device=dev)
         self.columns = wp.array(self._columns, dtype=wp.int32, device=dev)
@@ -109,8 +109,8 @@ class UmfpackSolver:
             self._back_substitute(v, rhs_h[b, j], out_h[b, j])
         solved_h = self._mirror(self.solved)
         solved_h[:] = solved
-        self._to_device(solved_h, self.solved)
-        self._to_device(out_h, out)
+        self._to_device(self.solved)
+        self._to_device(out)
         for attempt in range(self.refinements + 1):
             self._residual(rhs, out)
             if attempt == self.refinements:
@@ -122,10 +122,9 @@ class UmfpackSolver:
             r_h = self._to_host(self.r)
             for b, j in refine:
                 v = 0 if shared else b
-                correction = np.zeros_like(self._work)
-                self._back_substitute(v, r_h[b, j], correction)
-                out_h[b, j] += correction
-            self._to_device(out_h, out)
+                self._back_substitute(v, r_h[b, j], self._correction)
+                out_h[b, j] += self._correction
+            self._to_device(out)
         return self.residual
 
     # ------------------------------------------------------------------------ internals
@@ -162,7 +161,8 @@ class UmfpackSolver:
             wp.synchronize_device(self.device)
         return host
 
-    def _to_device(self, host: np.ndarray, array) -> None:
+    def _to_device(self, array) -> None:
+        """The host mirror of ``array`` copied into it (nothing to do on the CPU)."""
         if not self.device.is_cpu:
             wp.copy(array, self._mirrors[array.ptr])
 
