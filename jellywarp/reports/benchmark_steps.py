@@ -1,7 +1,6 @@
 """`jellywarp benchmark`: a batch's step timed phase by phase over grid sizes and batch sizes
 (docs/design.md); the creatures' strokes differ (``stroke_variants``)."""
 
-import csv
 import re
 import time
 from pathlib import Path
@@ -11,6 +10,7 @@ import warp as wp
 
 from jellywarp.batch import Batch
 from jellywarp.devices import check_device
+from jellywarp.reports.common import write_csv
 from jellywarp.run import creature_of
 from jellywarp.scene import SceneError, load_scene, with_value
 
@@ -108,9 +108,6 @@ def benchmark(args) -> int:
           "second; Mp-st/s: nodes x creature-steps per second, millions; peak MB: Warp's "
           "allocations of the batch (set-up included).")
     if args.csv:
-        with open(args.csv, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_csv(args.csv, rows)
         print(f"wrote {args.csv}")
     return 0

@@ -1,6 +1,9 @@
 """What the reports share (docs/design.md): the remap and lambda settings they compare, the
-parsing of --settings and --resolutions, the grid of n nodes along a scene's longer side, and the
-untimed warm-up run before the timed ones."""
+parsing of --settings and --resolutions, the grid of n nodes along a scene's longer side, the
+untimed warm-up run before the timed ones, and the writing of their tables."""
+
+import csv
+from pathlib import Path
 
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
@@ -48,3 +51,18 @@ def warm_up(args, base, n: int) -> None:
     scene = load_scene(args.scene, list(args.overrides) + [
         f"domain.resolution={square_resolution(base, n)}", "time.end=1e-12"])
     run_scene(scene, None, device=args.device, progress=False)
+
+
+def write_csv(path: Path, rows: list, fieldnames=None) -> None:
+    """Rows (dicts) as a CSV table with a header; columns those of the first row unless named
+    (a row without one of them leaves it empty)."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fieldnames or list(rows[0]), restval="")
+        w.writeheader()
+        w.writerows(rows)
+
+
+def write_table(out: Path, name: str, text: str, rows: list, fieldnames=None) -> None:
+    """A report's printed table as out/NAME.txt and its rows as out/NAME.csv."""
+    (out / f"{name}.txt").write_text(text + "\n")
+    write_csv(out / f"{name}.csv", rows, fieldnames)

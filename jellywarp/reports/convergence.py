@@ -2,14 +2,14 @@
 over resolutions and settings (docs/design.md); a [bell] scene goes to the swimmer's convergence
 (jellywarp.reports.swimmer)."""
 
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
 from jellywarp.devices import check_device
-from jellywarp.reports.common import parse_settings, parse_sizes, square_resolution, warm_up
+from jellywarp.reports.common import (parse_settings, parse_sizes, square_resolution, warm_up,
+                                      write_table)
 from jellywarp.reports.swimmer import swimmer_convergence
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
@@ -91,11 +91,7 @@ def convergence_report(args) -> int:
     print(text)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{base.name}.txt").write_text(text + "\n")
-    with open(out / f"{base.name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(out, base.name, text, rows)
     _plot_convergence(rows, settings, orders, metric, base.name, out / f"{base.name}.png")
     print(f"wrote {out / (base.name + '.txt')}, .csv and .png")
     return 0

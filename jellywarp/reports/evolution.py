@@ -1,12 +1,12 @@
 """`jellywarp report evolution DIR...`: evolutions compared, best fitness against creatures
 evaluated, GA against CMA-ES (docs/design.md)."""
 
-import csv
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from jellywarp.reports.common import write_table
 from jellywarp.scene import SceneError
 
 
@@ -48,11 +48,7 @@ def evolution_report(args) -> int:
                       for r in rows]
     text = "\n".join(lines)
     print(text)
-    (out / "evolution.txt").write_text(text + "\n")
-    with open(out / "evolution.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(out, "evolution", text, rows)
     import matplotlib   # heavy: matplotlib, only for the plot
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

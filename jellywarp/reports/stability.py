@@ -1,7 +1,6 @@
 """`jellywarp report stability`: the catalogue of stability cases (scenes/stability/), each
 judged stable, stopped, refused or unstable against the verdict it expects (docs/design.md)."""
 
-import csv
 import time
 from pathlib import Path
 
@@ -9,6 +8,7 @@ import numpy as np
 
 from jellywarp.devices import check_device
 from jellywarp.numerics import velocity_scale
+from jellywarp.reports.common import write_table
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
 from jellywarp.swim import kinematics_of
@@ -124,11 +124,7 @@ def stability_report(args) -> int:
                  "without viscosity no growth of the kinetic energy.")
     text = "\n".join(lines)
     print(text)
-    (out / "stability.txt").write_text(text + "\n")
-    with open(out / "stability.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_table(out, "stability", text, rows)
     _plot_stability(rows, out / "stability.png")
     print(f"wrote {out / 'stability.txt'}, .csv and .png")
     return 0 if agree == len(rows) else 1

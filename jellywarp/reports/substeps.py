@@ -1,13 +1,12 @@
 """`jellywarp report substeps SCENE`: the paper's Table 1, time steps per cycle against wall time
 and distance swum, sub-stepped and not (docs/design.md)."""
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from jellywarp.devices import check_device
-from jellywarp.reports.common import warm_up
+from jellywarp.reports.common import warm_up, write_csv
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
 from jellywarp.swim import kinematics_of, swim_time_step
@@ -50,10 +49,7 @@ def substeps_report(args) -> int:
                   f"{row['stopped'][:70]}", flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / f"substeps_{base.name}.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / f"substeps_{base.name}.csv", rows)
     import matplotlib   # heavy: matplotlib, only for the plot
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

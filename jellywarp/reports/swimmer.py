@@ -1,7 +1,6 @@
 """`jellywarp report convergence BELL_SCENE`: the distance a bell swims in a cycle over
 resolutions, extrapolated to h -> 0 by Richardson's method (docs/design.md)."""
 
-import csv
 import time
 from pathlib import Path
 
@@ -9,7 +8,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from jellywarp.devices import check_device
-from jellywarp.reports.common import parse_settings, parse_sizes, square_resolution, warm_up
+from jellywarp.reports.common import (parse_settings, parse_sizes, square_resolution, warm_up,
+                                      write_table)
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
 
@@ -112,12 +112,7 @@ def swimmer_convergence(args, base) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = f"{base.name}_swim"
-    (out / f"{name}.txt").write_text(text + "\n")
-    with open(out / f"{name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys([*rows[0], "departure"])),
-                           restval="")
-        w.writeheader()
-        w.writerows(rows)
+    write_table(out, name, text, rows, list(dict.fromkeys([*rows[0], "departure"])))
     _plot_swimmer_convergence(rows, settings, fits, cycles, base.name, out / f"{name}.png")
     print(f"wrote {out / (name + '.txt')}, .csv and .png")
     return 0
