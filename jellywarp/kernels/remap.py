@@ -14,6 +14,7 @@ from .structs import Presence
 
 mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
+vec15d = wp.types.vector(length=15, dtype=wp.float64)
 
 
 @wp.func
@@ -67,9 +68,28 @@ def remap_shepard(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
 
 
 @wp.func
-def quadratic_basis(d: wp.vec2d) -> vec6d:
-    """Monomials 1, x, y, x^2, xy, y^2 of a scaled offset."""
-    return vec6d(ONE, d[0], d[1], d[0] * d[0], d[0] * d[1], d[1] * d[1])
+def moments4(d: wp.vec2d) -> vec15d:
+    """The monomials of degree 4 or less of a scaled offset d = (x, y): 1, x, y, x^2, xy, y^2,
+    x^3, x^2 y, x y^2, y^3, x^4, x^3 y, x^2 y^2, x y^3, y^4 (their first six are the quadratic
+    basis; each entry of the fit's normal matrix is one of them)."""
+    x = d[0]
+    y = d[1]
+    xx = x * x
+    xy = x * y
+    yy = y * y
+    return vec15d(ONE, x, y, xx, xy, yy, xx * x, xx * y, xy * y, yy * y,
+                  xx * xx, xx * xy, xx * yy, xy * yy, yy * yy)
+
+
+@wp.func
+def normal_matrix(s: vec15d) -> mat66d:
+    """The quadratic fit's normal matrix sum w p p^T from the weighted moments s (moments4)."""
+    return mat66d(s[0], s[1], s[2], s[3], s[4], s[5],
+                  s[1], s[3], s[4], s[6], s[7], s[8],
+                  s[2], s[4], s[5], s[7], s[8], s[9],
+                  s[3], s[6], s[7], s[10], s[11], s[12],
+                  s[4], s[7], s[8], s[11], s[12], s[13],
+                  s[5], s[8], s[9], s[12], s[13], s[14])
 
 
 @wp.func
@@ -113,16 +133,6 @@ def cholesky_solve6(l: mat66d, b: vec6d) -> vec6d:
     return a
 
 
-@wp.func
-def add_normal_equations(m: mat66d, p: vec6d, w: wp.float64) -> mat66d:
-    """m + w p p^T for a symmetric m, its upper triangle and diagonal only (21 entries)."""
-    for r in range(6):
-        wr = w * p[r]
-        for c in range(r, 6):
-            m[r, c] = m[r, c] + wr * p[c]
-    return m
-
-
 @wp.kernel(module=FLUID_MODULE)
 def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
                u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
@@ -149,11 +159,10 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     body = presence.contour[b]
     q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xi[0]), wp.float32(xi[1]), 0.0),
                            wp.float32(radius) * 1.001, b)
-    sw = ZERO
     su = wp.vec2d(ZERO, ZERO)
     ref = wp.vec2d(ZERO, ZERO)
     seen = bool(False)
-    m = mat66d()
+    moments = vec15d()   # sum w x^a y^b, a + b <= 4: the normal matrix in 15 numbers
     bx = vec6d()
     by = vec6d()
     inv_r = ONE / radius
@@ -167,19 +176,17 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
             if not seen:
                 ref = uj
                 seen = True
-            sw += w
             su += uj * w
             lo = wp.vec2d(wp.min(lo[0], uj[0]), wp.min(lo[1], uj[1]))
             hi = wp.vec2d(wp.max(hi[0], uj[0]), wp.max(hi[1], uj[1]))
-            p = quadratic_basis((moved[j] - xi) * inv_r)
-            m = add_normal_equations(m, p, w)
+            wm = moments4((moved[j] - xi) * inv_r) * w
+            moments += wm
+            p = vec6d(wm[0], wm[1], wm[2], wm[3], wm[4], wm[5])   # w times the basis
             du = uj - ref
-            bx += p * (w * du[0])
-            by += p * (w * du[1])
-    mean = su / sw
-    for r in range(6):
-        for c in range(r):
-            m[r, c] = m[c, r]
+            bx += p * du[0]
+            by += p * du[1]
+    mean = su / moments[0]
+    m = normal_matrix(moments)
     # A node whose samples cannot fix a quadratic (too few, or all on a line, as beside a body)
     # keeps the weighted mean, Shepard's value: the smallest pivot of the fit, relative to its
     # diagonal entry, must exceed 1e-10.

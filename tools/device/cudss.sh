@@ -3,7 +3,7 @@
 # REPO is the repository copy; $OUT collects the logs (at most 8 files come back). The most
 # telling first: each step is time-boxed, a call cut short keeps the logs written so far.
 #   cudss.sh REPO 1   the cudss tests -k cuda; aurelia 100x100 B 1, 64 (cudss, with and without
-#                     CUDA graphs) and B 1 with umfpack; aurelia_small B 256; the probe
+#                     CUDA graphs) and B 1 with umfpack; aurelia_small B 256; the 4 D box at 1 mm
 #   cudss.sh REPO 2   aurelia 100x100 B 16; aurelia_small B 1, 16, 64; the 4 D box at h = 1 mm;
 #                     cuDSS's explicit batch (nvmath) against its uniform batch (bench_cudss.py)
 # The calls (staging in the session's checkout, git-ignored under .gpu/stage: w1/warp.a and
@@ -23,28 +23,30 @@ export OPENBLAS_NUM_THREADS=1
 repo=$1 part=$2
 b() { echo "== $*" | tee -a $OUT/bench$part.log; }
 bench() { timeout $1 python3 -m jellywarp benchmark --device cuda:0 "${@:2}" 2>&1 | grep -v "^place:" | tee -a $OUT/bench$part.log; }
+conv() {   # the 4 D box at h = 1 mm, one cycle, time-boxed to $1 s
+  b "aurelia_converged [400,440], cudss, one cycle (jellywarp run)"
+  timeout $1 python3 -m jellywarp run scenes/aurelia_converged.toml --device cuda:0 \
+    --set "domain.resolution=[400,440]" --set time.end=1.0 --set solver.name=cudss \
+    --out runs/conv 2>&1 | grep -v "^place:" | tail -14 | tee -a $OUT/bench$part.log
+}
 if [ "$part" = 1 ]; then
   echo "== pytest tests/test_cudss.py -k cuda"
-  timeout 150 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
+  timeout 130 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
     | tee $OUT/pytest_cudss.log | tail -15
   b "aurelia 100x100, cudss, B 1,64"
-  bench 120 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss --graph
+  bench 110 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss --graph
   b "aurelia 100x100, umfpack (today's), B 1"
-  bench 50 --scene scenes/aurelia.toml --sizes 100 --batch 1 --solver umfpack
+  bench 45 --scene scenes/aurelia.toml --sizes 100 --batch 1 --solver umfpack
   b "aurelia_small 50x50, cudss, B 256"
   bench 90 --scene scenes/aurelia_small.toml --sizes 50 --batch 256 --solver cudss --graph
-  echo "== probe: cuDSS on aurelia's eq. 9"
-  timeout 80 python3 $repo/tools/device/cudss_probe.py 100 1,16,64 2>&1 | tee $OUT/probe.log
+  conv 120
   exit 0
 fi
 b "aurelia 100x100, cudss, B 16"
 bench 60 --scene scenes/aurelia.toml --sizes 100 --batch 16 --solver cudss --graph
 b "aurelia_small 50x50, cudss, B 1,16,64"
 bench 90 --scene scenes/aurelia_small.toml --sizes 50 --batch 1,16,64 --solver cudss --graph
-b "aurelia_converged [400,440], cudss, one cycle (jellywarp run)"
-timeout 150 python3 -m jellywarp run scenes/aurelia_converged.toml --device cuda:0 \
-  --set "domain.resolution=[400,440]" --set time.end=1.0 --set solver.name=cudss --quiet \
-  --out runs/conv 2>&1 | tail -12 | tee -a $OUT/bench$part.log
+conv 150
 nvidia-smi --query-gpu=name,memory.used,memory.total --format=csv | tee -a $OUT/bench$part.log
 b "explicit (nvmath) against uniform (raw ubatch) batches: ~/gs/bench_cudss.py, 100x100 MPS Laplacian"
 timeout 100 python3 ~/gs/bench_cudss.py --budget 50 --sizes 100 --batches 16,64 --batch-n 100 \
