@@ -73,12 +73,17 @@ def benchmark(args) -> int:
     if min(batches) < 1:
         raise SceneError(f"--batch {args.batch}: a batch holds at least one creature")
     dev = wp.get_device(args.device)
-    bell = load_scene(args.scene).bell is not None
+    first = load_scene(args.scene)
+    bell = first.bell is not None
+    m = first.method
+    method = (f"coupling {m.coupling}, remap {m.remap}, wall viscosity {m.wall_viscosity}"
+              + (f", drive {first.bell.drive}" if bell else ""))
     phases = Batch.PHASES
     what = ("one whole cycle" if bell else f"{args.steps} steps") + " after 3 warm-up steps"
     solver = [f"solver.name={args.solver}"] if getattr(args, "solver", None) else []
-    print(f"benchmark: {Path(args.scene).name}, device {dev} ({dev.name}), {what}; ms per batch "
-          "step by phase; set-up (grid, stroke tables, symbolic analysis) timed apart")
+    print(f"benchmark: {Path(args.scene).name}, device {dev} ({dev.name}), {what}; {method}; "
+          "ms per batch step by phase; set-up (grid, stroke tables, symbolic analysis) timed "
+          "apart")
     short = {"placement": "place", "factor": "factor", "predictor": "predict",
              "pressure": "press", "solve": "solve", "projection": "project", "move": "move",
              "remap": "remap", "diagnostics": "diag"}
