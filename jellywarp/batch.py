@@ -228,6 +228,7 @@ class Batch:
                          self.kernel(KR.remap_increment, (B, N),
                                      [w.u_proj, w.u_rest, s.status, w.u_next])]
         factor = [self._factor] if body.values_change else []
+        reflecting = int(self.scene.method.projection == "reflect")
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),
             ("predictor", [ghost_vectors(s.u),
@@ -259,7 +260,8 @@ class Batch:
                                         [grid, now.cut, w.u_proj, s.status, w.div_after])]),
             ("move", body.move_body(self)
              + [self.kernel(K.advect_in_box, (B, N),
-                            [m.x, w.u_proj, w.dt, walls, s.status, w.x_moved, w.u_moved])]
+                            [m.x, w.u_proj, w.u_star, w.dt, walls, reflecting, s.step_count,
+                             s.status, w.x_moved, w.u_moved])]
              + body.move_particles(self)
              + [self.kernel(K.ghost_positions, (B, G), [w.x_moved, m.ghost_src, m.ghost_mirror,
                                                        m.ghost_offset, N, s.status]),

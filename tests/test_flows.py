@@ -147,6 +147,30 @@ def test_taylor_green_decay_and_convergence():
     assert paper["decay_error"] > 1.0  # the Shepard remap's numerical viscosity
 
 
+def test_reflection_gives_back_most_of_what_the_projection_takes():
+    """Taylor-Green in the swimmer study's 20 cm box (nu = 1e-5, U = 0.05 m/s), 32 x 32 at CFL
+    0.5: the numerical viscosity nu_eff - nu with method.projection = reflect is at most a
+    quarter of the plain projection's (measured: 2.4e-6 against 1.5e-5 m^2/s; at 50 x 50 and
+    finer, docs/validation.md); a uniform stream stays uniform to round-off with it."""
+    extra = {}
+    for projection in ("project", "reflect"):
+        sc = scene("taylor_green", "domain.size=[0.2, 0.2]", "domain.resolution=[32, 32]",
+                   "fluid.viscosity=1e-5", "fluid.density=1000", "initial.amplitude=0.05",
+                   "time.end=4", f"method.projection={projection}")
+        tracker = ModeAmplitude(sc)
+        summary, sim = run_scene(sc, None, progress=False, on_step=tracker)
+        assert summary.error is None and summary.max_solver_residual < 1e-10
+        extra[projection] = measure(sc, sim, tracker)["nu_effective"] - 1e-5
+    assert 0 < extra["reflect"] < 0.25 * extra["project"], extra
+    sc = scene("still_water", "domain.resolution=[20, 16]", "domain.size=[0.25, 0.2]",
+               "domain.periodic=[true, false]", "initial.velocity=uniform",
+               "initial.amplitude=0.05", "domain.bottom_velocity=[0.05, 0.0]",
+               "domain.top_velocity=[0.05, 0.0]", "time.velocity_scale=0.05", "time.end=0.5",
+               "method.projection=reflect")
+    summary, sim = run_scene(sc, None, progress=False)
+    np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
+
+
 def test_projection_removes_more_divergence_as_resolution_grows():
     """MPS projection is approximate: after/before ratio of max |div| per step shrinks with h."""
     ratios = []

@@ -6,6 +6,8 @@ real nodes, in units of the first step's) is read between them:
     predictor   u -> u*, the viscous predictor (eq. 6): the physical dissipation
     projection  u* -> u**, eq. 8: removes the divergence that the last move and remap made
     remap       u** -> the next u: the particles moved by dt u** and remapped to the nodes
+                (with method.projection = reflect they carry 2 u** - u* at even steps, and
+                this row includes what the reflection gives back)
 
 printed as the mean relative loss per step over the steps after the first, beside the exact
 viscous loss per step of the Taylor-Green vortex, 1 - exp(-16 pi^2 nu dt / L^2), for the

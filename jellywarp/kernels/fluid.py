@@ -253,14 +253,21 @@ def projection(grid: Grid, presence: Presence,
 # --------------------------------------------------------------------------------------------
 @wp.kernel(module=FLUID_MODULE)
 def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
-                  dt: wp.array(dtype=wp.float64), walls: BoxWalls, status: wp.array(dtype=wp.int32),
-                  x_new: wp.array2d(dtype=wp.vec2d), u_new: wp.array2d(dtype=wp.vec2d)):
-    """Move real particles by dt u [m]; a wall is an elastic reflector (sec. 4).
+                  u_star: wp.array2d(dtype=wp.vec2d), dt: wp.array(dtype=wp.float64),
+                  walls: BoxWalls, reflecting: int, step: wp.array(dtype=wp.int32),
+                  status: wp.array(dtype=wp.int32), x_new: wp.array2d(dtype=wp.vec2d),
+                  u_new: wp.array2d(dtype=wp.vec2d)):
+    """Move real particles by dt u** [m]; a wall is an elastic reflector (sec. 4).
 
-    A particle that crosses a wall is reflected back across it and its normal velocity is
-    reversed (elastic collision); the no-slip condition is held by the ghost velocities. Across
-    a periodic side a particle is not wrapped: the moved particles feed only the remap, and their
-    periodic ghost images (built from these positions) already cover the other side.
+    The particles carry u**, or with ``reflecting`` (method.projection = "reflect") at every
+    even step the reflected 2 u** - u*: the projection's gradient applied twice, so the
+    divergent part the last move made is turned back instead of removed with its energy (the
+    advection-reflection step of Zehnder, Narain & Thomaszewski 2018, the odd steps projecting
+    as usual). A particle that crosses a wall is reflected back across it and its normal
+    velocity is reversed (elastic collision); the no-slip condition is held by the ghost
+    velocities. Across a periodic side a particle is not wrapped: the moved particles feed only
+    the remap, and their periodic ghost images (built from these positions) already cover the
+    other side.
     """
     b, i = wp.tid()
     if status[b] != RUNNING:
@@ -269,6 +276,8 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
     hi = walls.hi
     v = u[b, i]
     p = x[i] + v * dt[b]
+    if reflecting != 0 and step[b] % 2 == 0:
+        v = v + (v - u_star[b, i])
     for a in range(2):
         periodic = walls.periodic_x
         if a == 1:

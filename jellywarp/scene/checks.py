@@ -182,10 +182,15 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 
 
 def check_coupling(scene: Scene) -> None:
-    """What method.coupling = penalization and method.remap = mls2_increment can hold: a rigid
-    body the grid does not follow, free only when neutrally buoyant and without gravity; the
-    increment remap only without a cut body's wall samples."""
+    """What method.coupling = penalization, method.remap = mls2_increment and
+    method.projection = reflect can hold: a rigid body the grid does not follow, free only when
+    neutrally buoyant and without gravity; the increment remap only without a cut body's wall
+    samples; the reflection only without a body."""
     m, b = scene.method, scene.body
+    if m.projection == "reflect" and (b or scene.bell):
+        raise SceneError("method.projection = \"reflect\" is for water alone: the body's "
+                         "velocity is not reflected with the water's yet, so it would break "
+                         "the momentum exchange; set method.projection = \"project\"")
     if m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell):
         raise SceneError("method.remap = \"mls2_increment\" beside a body needs method.coupling "
                          "= \"penalization\" (beside a cut body's wall samples it is unstable: "
