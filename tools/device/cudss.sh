@@ -4,6 +4,7 @@
 # telling first: each step is time-boxed, a call cut short keeps the logs written so far.
 #   cudss.sh REPO 1   the cudss tests -k cuda; aurelia 100x100 B 1, 64 (cudss, with and without
 #                     CUDA graphs) and B 1 with umfpack; aurelia_small B 256; the 4 D box at 1 mm
+#   cudss.sh REPO 0   part 1 shortened to about 6 minutes (no umfpack row, no graphs at B 256)
 #   cudss.sh REPO 2   aurelia 100x100 B 16; aurelia_small B 1, 16, 64; the 4 D box at h = 1 mm;
 #                     cuDSS's explicit batch (nvmath) against its uniform batch (bench_cudss.py)
 # The calls (staging in the session's checkout, git-ignored under .gpu/stage: w1/warp.a and
@@ -29,6 +30,17 @@ conv() {   # the 4 D box at h = 1 mm, one cycle, time-boxed to $1 s
     --set "domain.resolution=[400,440]" --set time.end=1.0 --set solver.name=cudss \
     --out runs/conv 2>&1 | grep -v "^place:" | tail -14 | tee -a $OUT/bench$part.log
 }
+if [ "$part" = 0 ]; then   # the short one, when little device time is left
+  echo "== pytest tests/test_cudss.py -k cuda"
+  timeout 100 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
+    | tee $OUT/pytest_cudss.log | tail -15
+  b "aurelia 100x100, cudss, B 1,64"
+  bench 100 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss --graph
+  b "aurelia_small 50x50, cudss, B 256"
+  bench 70 --scene scenes/aurelia_small.toml --sizes 50 --batch 256 --solver cudss
+  conv 90
+  exit 0
+fi
 if [ "$part" = 1 ]; then
   echo "== pytest tests/test_cudss.py -k cuda"
   timeout 130 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
