@@ -259,15 +259,13 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
                   u_new: wp.array2d(dtype=wp.vec2d)):
     """Move real particles by dt u** [m]; a wall is an elastic reflector (sec. 4).
 
-    The particles carry u**, or with ``reflecting`` (method.projection = "reflect") at every
-    even step the reflected 2 u** - u*: the projection's gradient applied twice, so the
-    divergent part the last move made is turned back instead of removed with its energy (the
-    advection-reflection step of Zehnder, Narain & Thomaszewski 2018, the odd steps projecting
-    as usual). A particle that crosses a wall is reflected back across it and its normal
-    velocity is reversed (elastic collision); the no-slip condition is held by the ghost
-    velocities. Across a periodic side a particle is not wrapped: the moved particles feed only
-    the remap, and their periodic ghost images (built from these positions) already cover the
-    other side.
+    They carry u**, or with ``reflecting`` (method.projection = "reflect") at even steps
+    2 u** - u*: the projection's gradient applied twice turns the divergence the last move made
+    back instead of removing it with its energy (advection-reflection, Zehnder, Narain &
+    Thomaszewski 2018). A particle that crosses a wall is reflected back across it and its
+    normal velocity reversed (elastic collision); the ghost velocities hold the no-slip. Across
+    a periodic side it is not wrapped: the moved particles feed only the remap, and their
+    periodic ghost images (built from these positions) already cover the other side.
     """
     b, i = wp.tid()
     if status[b] != RUNNING:
