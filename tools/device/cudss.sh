@@ -30,6 +30,14 @@ conv() {   # the 4 D box at h = 1 mm, one cycle, time-boxed to $1 s
     --set "domain.resolution=[400,440]" --set time.end=1.0 --set solver.name=cudss \
     --out runs/conv 2>&1 | grep -v "^place:" | tail -14 | tee -a $OUT/bench$part.log
 }
+if [ "$part" = 00 ]; then  # the shortest: about 4 minutes
+  timeout 80 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
+    | tee $OUT/pytest_cudss.log | tail -15
+  b "aurelia 100x100, cudss, B 1,64"
+  bench 90 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss
+  conv 60
+  exit 0
+fi
 if [ "$part" = 0 ]; then   # the short one, when little device time is left
   echo "== pytest tests/test_cudss.py -k cuda"
   timeout 100 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
