@@ -63,6 +63,9 @@ def main() -> None:
     wp.init()
     sets = (TAYLOR_GREEN if args.scene.endswith("taylor_green.toml") else []) + args.set
     scene = load_scene(args.scene, sets)
+    if scene.bell is not None or scene.body is not None:
+        parser.error(f"{args.scene}: water alone (a body does work on the water, and the shares "
+                     "would mix it with the losses)")
     dt = creature_of(scene).dt
     shares = budget(scene, args.steps)
     print(f"{args.scene} {' '.join(args.set)}: dt = {dt:.4g} s, mean energy lost per step "
