@@ -13,6 +13,7 @@ import scipy.sparse as sp
 
 from jellywarp.batch import Batch
 from jellywarp.domain import NodeGrid
+from jellywarp.errors import SceneError
 from jellywarp.fluid import FluidModel
 from jellywarp.run import creature_of, run_scene
 from jellywarp.scene import load_scene
@@ -169,6 +170,8 @@ def test_reflection_gives_back_most_of_what_the_projection_takes():
                "method.projection=reflect")
     summary, sim = run_scene(sc, None, progress=False)
     np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
+    with pytest.raises(SceneError, match="mls2_increment"):
+        scene("taylor_green", "method.projection=reflect", "method.remap=mls2_increment")
 
 
 def test_projection_removes_more_divergence_as_resolution_grows():

@@ -191,6 +191,10 @@ def check_coupling(scene: Scene) -> None:
         raise SceneError("method.projection = \"reflect\" is for water alone: the body's "
                          "velocity is not reflected with the water's yet, so it would break "
                          "the momentum exchange; set method.projection = \"project\"")
+    if m.projection == "reflect" and m.remap == "mls2_increment":
+        raise SceneError("method.projection = \"reflect\" with method.remap = \"mls2_increment\":"
+                         " the increment remap adds the fit's change to u**, not to what the "
+                         "particles carry; choose one of the two")
     if m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell):
         raise SceneError("method.remap = \"mls2_increment\" beside a body needs method.coupling "
                          "= \"penalization\" (beside a cut body's wall samples it is unstable: "

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from jellywarp.errors import SceneError
 from jellywarp.numerics import body_time_step, ghost_layers, time_step
-from jellywarp.scene.checks import (check_bell, check_body, check_evolve, check_reference,
-                                    check_solver, check_value, show_value)
+from jellywarp.scene.checks import (check_bell, check_body, check_coupling, check_evolve,
+                                    check_reference, check_solver, check_value, show_value)
 from jellywarp.scene.schema import Scene, section_type
 
 
@@ -136,6 +136,7 @@ def check_scene(data: dict) -> Scene:
     elif scene.bell is not None:
         check_bell(scene)
     else:
+        check_coupling(scene)
         time_step(scene)
     if scene.evolve is not None:
         check_evolve(scene)
