@@ -260,7 +260,8 @@ class Batch:
                                         [grid, now.cut, w.u_proj, s.status, w.div_after])]),
             ("move", body.move_body(self)
              + [self.kernel(K.advect_in_box, (B, N),
-                            [m.x, w.u_proj, w.u_star, w.dt, walls, reflecting, s.step_count,
+                            [m.x, w.u_proj, w.u_star, w.dt, walls, reflecting,
+                             m.hydrostatic, s.step_count,
                              s.status, w.x_moved, w.u_moved])]
              + body.move_particles(self)
              + [self.kernel(K.ghost_positions, (B, G), [w.x_moved, m.ghost_src, m.ghost_mirror,

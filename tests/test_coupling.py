@@ -43,6 +43,19 @@ def test_momentum_budget_adds_up_to_the_waters_and_the_bodys_change():
     assert abs(meter.totals["predictor"]) < 1e-12 * abs(change)
 
 
+def test_the_reflection_beside_a_free_body_keeps_its_momentum_and_its_coasting():
+    """method.projection = reflect with a struck cylinder (the body's velocity reflected with
+    the water's): the momentum drift over 2 D of travel at 25 x 50 and the speed left after
+    80 coasting steps stay within 10% and 2% of the plain projection's (measured: 31.9% against
+    33.7% of m V0; 0.6506 against 0.6564 of V1)."""
+    rows = {p: (C.momentum_cylinder(SCENES, 25, sets=[f"method.projection={p}"]),
+                C.coasting(SCENES, 0.025, sets=[f"method.projection={p}"]))
+            for p in ("project", "reflect")}
+    (mom_p, coast_p), (mom_r, coast_r) = rows["project"], rows["reflect"]
+    assert 0 < mom_r["value"] < 1.1 * mom_p["value"], (mom_r, mom_p)
+    assert coast_r["value"] == pytest.approx(coast_p["value"], rel=0.02)
+
+
 def test_report_prints_a_table_and_writes_csv_and_png(tmp_path, capsys):
     code = main(["report", "coupling", "--quick", "--cases", "added_mass",
                  "--out", str(tmp_path)])

@@ -61,6 +61,16 @@ def test_still_water_under_gravity_stays_still(device, force, n):
     np.testing.assert_allclose(offset, np.median(offset), rtol=0, atol=1e-12 * depth)
 
 
+def test_still_water_under_gravity_stays_still_with_the_reflection():
+    """method.projection = reflect gives back the pressure's impulse less its hydrostatic
+    part: still water under a tilted gravity stays below 1e-10 m/s at every one of 200 steps
+    (without that exception the odd steps would carry -dt f, 6 m/s)."""
+    _, batch = _batch("still_water", ["domain.resolution=[16,16]", f"fluid.body_force=[3.0,{G}]",
+                                      "method.projection=reflect"], "cpu", 200)
+    rec = _run(batch, 200)
+    assert rec[:, COLUMN["max_speed"]].max() < 1e-10
+
+
 def test_a_lid_driven_cavity_under_gravity_moves_as_without():
     """The lid-driven cavity (Re = 100, 16 x 16, 200 steps) under g = 9.81 m/s^2 downward: the
     velocity that of the cavity without gravity to 1e-12 m/s (the lid: 1 m/s), the pressure
@@ -95,17 +105,21 @@ def test_a_channel_under_gravity_flows_as_without():
     np.testing.assert_allclose(offset, np.median(offset), rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("force", [(0.0, G), (3.0, G)], ids=["gravity", "tilted"])
-def test_water_around_a_body_held_at_rest_stays_still(device, force):
+@pytest.mark.parametrize("force, projection", [((0.0, G), "project"), ((3.0, G), "project"),
+                                               ((3.0, G), "reflect")],
+                         ids=["gravity", "tilted", "tilted_reflect"])
+def test_water_around_a_body_held_at_rest_stays_still(device, force, projection):
     """A rigid cylinder (R = 25 mm, 32 x 32) held at rest (mass 1e30 kg/m) in water at rest
     under gravity: max |u| below 1e-10 m/s over 100 steps of 10 ms (measured 5e-15), P =
     rho f.x + const at every water node to round-off. Across the pairs the body cuts the
     pressure goes on as the hydrostatic field (their share of eqs. 4 and 5 is known) and the
     wall flux is that of u* - dt f; without that the water next to the body reached 4.5e-3
     m/s in one step of 1 ms (eq. 4 over the kept pairs alone gives a linear field a gradient
-    up to g/2 off there)."""
+    up to g/2 off there). With method.projection = reflect too (the body's velocity and the
+    water's reflected, less the hydrostatic part)."""
     _, batch = _batch("still_water", ["domain.resolution=[32,32]",
-                                      f"fluid.body_force={list(force)}"], device, 100, dt=0.01,
+                                      f"fluid.body_force={list(force)}",
+                                      f"method.projection={projection}"], device, 100, dt=0.01,
                       stroke=lambda s: strokes.rigid(strokes.circle(0.025, 64), 0.5 * 0.2 / 32))
     batch.bodies.body.mass.fill_(1e30)
     rec = _run(batch, 100)

@@ -314,7 +314,8 @@ def test_advect_reflects_at_walls_and_leaves_periodic_sides_to_the_images(device
     walls.lo, walls.hi = wp.vec2d(0.0, 0.0), wp.vec2d(1.0, 1.0)
     walls.periodic_x, walls.periodic_y = 1, 0
     steps = wp.zeros(3, dtype=wp.int32, device=device)
-    wp.launch(K.advect_in_box, (3, 4), [xd, ud, ud, dt, walls, 0, steps, status, xn, un],
+    wp.launch(K.advect_in_box, (3, 4), [xd, ud, ud, dt, walls, 0, wp.vec2d(0.0, 0.0), steps,
+                                        status, xn, un],
               device=device)
     for b in range(2):
         np.testing.assert_allclose(xn.numpy()[b], [[-0.05, 0.5], [1.05, 0.5], [0.5, 0.02],

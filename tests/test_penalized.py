@@ -102,7 +102,7 @@ def test_a_penalized_body_scene_runs_and_the_scene_checks_refuse_what_it_cannot_
     """jellywarp run of a [body] scene with method.coupling = penalization writes run.h5 with
     frames and the water's force; refused at load, naming the key: the grid following it, a
     free body heavier than the water, the increment remap beside a cut body, the reflection
-    beside any body."""
+    beside a penalized body."""
     from jellywarp.cli import main
     scene = str(SCENES / "validation" / "cylinder_free_periodic.toml")
     code = main(["run", scene, "--out", str(tmp_path / "pen"), "--quiet", "--set",
@@ -115,7 +115,8 @@ def test_a_penalized_body_scene_runs_and_the_scene_checks_refuse_what_it_cannot_
                         (["method.coupling=penalization", "body.density_ratio=2"],
                          "body.density_ratio = 1"),
                         (["method.remap=mls2_increment"], "method.remap"),
-                        (["method.projection=reflect"], "method.projection")):
+                        (["method.coupling=penalization", "method.projection=reflect"],
+                         "method.projection")):
         args = ["run", scene, "--out", str(tmp_path / "no"), "--quiet"]
         for s in sets:
             args += ["--set", s]

@@ -107,9 +107,16 @@ class Bells:
         p.sample_offset = 1e-6 * m.h
         p.viscous_pairs, p.nu = int(method.wall_viscosity == "pairs"), float(m.nu)
         p.hydrostatic = m.hydrostatic
+        p.reflecting = int(method.projection == "reflect" and self.body_is_free(batch))
         self.presence = self._presence(self.active, self.distance, self.contour)
         self.presence_next = self._presence(self.active_next, self.distance_next,
                                             self.contour_next)
+
+    @staticmethod
+    def body_is_free(batch) -> bool:
+        """A bell's velocity is always free (its translation); a rigid body's when not
+        prescribed."""
+        return all(c.motion is None or not c.motion.prescribed for c in batch.creatures)
 
     def band_nodes(self, batch, chunk: int = 32) -> np.ndarray:
         """The nodes (N,) bool whose rows of eq. 9 any creature's body can change in the run:
@@ -230,7 +237,8 @@ class Bells:
         return [batch.kernel(KC.paper_wall_force, (B, self.mw),
                              [self.wall, m.x, w.u_proj, w.p_next, self.stroke, self.body,
                               self.params, batch.counters, w.acc]),
-                batch.kernel(KC.move_body, B, [w.acc, self.body, w.dt, s.status])]
+                batch.kernel(KC.move_body, B, [w.acc, self.body, self.params,
+                                               batch.counters])]
 
     def move_particles(self, batch) -> list:
         """The moved particles under the body hidden, the contour after the move, the

@@ -100,6 +100,7 @@ class BodyParams:
     viscous_pairs: int         # 1: eq. 5's water-body pairs act on the water and the body
     nu: wp.float64             # kinematic viscosity [m^2/s]
     hydrostatic: wp.vec2d      # f_w, the body force the hydrostatic pressure balances [m/s^2]
+    reflecting: int            # 1: free bodies carry 2 V** - V_n at odd steps (the reflection)
 
 
 # --------------------------------------------------------------------------------------------

@@ -291,16 +291,22 @@ def paper_wall_force(wall: Wall, x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtyp
 
 
 @wp.kernel(module=BODY_MODULE)
-def move_body(acc: wp.array2d(dtype=wp.float64), body: Body, dt: wp.array(dtype=wp.float64),
-              status: wp.array(dtype=wp.int32)):
+def move_body(acc: wp.array2d(dtype=wp.float64), body: Body, params: BodyParams,
+              progress: Progress):
     """The body moves along y [m] at its new velocity [m/s]: the implicit one, or, driven by
-    the eqs. 10-12 force F (explicitly), V_n + dt F / m."""
+    the eqs. 10-12 force F (explicitly), V_n + dt F / m. With ``params.reflecting``
+    (method.projection = reflect) a free body then keeps 2 V - V_n at odd steps, its share of
+    the water's reflection (kernels.fluid.advect_in_box)."""
     b = wp.tid()
-    if status[b] != RUNNING:
+    if progress.status[b] != RUNNING:
         return
+    h = progress.dt[b]
     v_new = body.v_implicit[b]
     if body.paper_drive[b] == 1:
         force = acc[b, ACC_PAPER_PRESSURE] + acc[b, ACC_PAPER_VISCOUS]
-        v_new = body.v[b] + dt[b] * force / body.mass[b]
-    body.y[b] = body.y[b] + dt[b] * v_new
-    body.v[b] = v_new
+        v_new = body.v[b] + h * force / body.mass[b]
+    body.y[b] = body.y[b] + h * v_new
+    if params.reflecting == 1 and progress.step[b] % 2 == 1:
+        body.v[b] = v_new + (v_new - body.v[b])
+    else:
+        body.v[b] = v_new

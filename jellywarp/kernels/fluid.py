@@ -254,19 +254,19 @@ def projection(grid: Grid, presence: Presence,
 @wp.kernel(module=FLUID_MODULE)
 def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
                   u_star: wp.array2d(dtype=wp.vec2d), dt: wp.array(dtype=wp.float64),
-                  walls: BoxWalls, reflecting: int, step: wp.array(dtype=wp.int32),
-                  status: wp.array(dtype=wp.int32), x_new: wp.array2d(dtype=wp.vec2d),
-                  u_new: wp.array2d(dtype=wp.vec2d)):
+                  walls: BoxWalls, reflecting: int, walled_force: wp.vec2d,
+                  step: wp.array(dtype=wp.int32), status: wp.array(dtype=wp.int32),
+                  x_new: wp.array2d(dtype=wp.vec2d), u_new: wp.array2d(dtype=wp.vec2d)):
     """Move real particles by dt u** [m]; a wall is an elastic reflector (sec. 4).
 
-    They carry u**, or with ``reflecting`` (method.projection = "reflect") at even steps
-    2 u** - u*: the projection's gradient applied twice turns the divergence the last move made
-    back instead of removing it with its energy (advection-reflection, Zehnder, Narain &
-    Thomaszewski 2018). A particle that crosses a wall is reflected back across it and its
-    normal velocity reversed (elastic collision); the ghost velocities hold the no-slip. Across
-    a periodic side it is not wrapped: the moved particles feed only the remap, and their
-    periodic ghost images (built from these positions) already cover the other side.
-    """
+    They carry u**, or with ``reflecting`` (method.projection = "reflect") at odd steps
+    2 u** - u* + dt f_w: the pressure's impulse, less its hydrostatic part (f_w the body force
+    along walled axes [m/s^2]), applied twice turns the divergence the last move made back
+    instead of removing it with its energy (advection-reflection, Zehnder, Narain & Thomaszewski
+    2018; step 0 projects, so a start out of balance is not reflected). A particle crossing a
+    wall is reflected back across it, its normal velocity reversed; the ghosts hold the no-slip.
+    Across a periodic side it is not wrapped: the moved particles feed only the remap, and their
+    periodic ghost images (built from these positions) cover the other side."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
@@ -274,8 +274,8 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
     hi = walls.hi
     v = u[b, i]
     p = x[i] + v * dt[b]
-    if reflecting != 0 and step[b] % 2 == 0:
-        v = v + (v - u_star[b, i])
+    if reflecting != 0 and step[b] % 2 == 1:
+        v = v + (v - u_star[b, i]) + walled_force * dt[b]
     for a in range(2):
         periodic = walls.periodic_x
         if a == 1:

@@ -185,12 +185,19 @@ def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment and
     method.projection = reflect can hold: a rigid body the grid does not follow, free only when
     neutrally buoyant and without gravity; the increment remap only without a cut body's wall
-    samples; the reflection only without a body."""
+    samples; the reflection with cut bodies, an implicit drive and no weight to reflect."""
     m, b = scene.method, scene.body
-    if m.projection == "reflect" and (b or scene.bell):
-        raise SceneError("method.projection = \"reflect\" is for water alone: the body's "
-                         "velocity is not reflected with the water's yet, so it would break "
-                         "the momentum exchange; set method.projection = \"project\"")
+    if m.projection == "reflect":
+        if m.coupling == "penalization" and b:
+            raise SceneError("method.projection = \"reflect\" needs method.coupling = \"cut\" "
+                             "beside a body (the penalized body's velocity is not reflected)")
+        if scene.bell and scene.bell.drive == "paper":
+            raise SceneError("method.projection = \"reflect\" needs bell.drive = \"implicit\" "
+                             "(the eqs. 10-12 force is explicit, not a projection)")
+        if b and b.motion == "free" and scene.fluid.body_force[1] != 0.0:
+            raise SceneError("method.projection = \"reflect\" with a free body under "
+                             "fluid.body_force along y: its weight and buoyancy would be "
+                             "reflected with the pressure; set method.projection = \"project\"")
     if m.projection == "reflect" and m.remap == "mls2_increment":
         raise SceneError("method.projection = \"reflect\" with method.remap = \"mls2_increment\":"
                          " the increment remap adds the fit's change to u**, not to what the "

@@ -90,10 +90,11 @@ class Method:
                                "eq. 5: the water's u* gets their viscous term and the body the "
                                "opposite force)", choices=("remap", "pairs"))
     projection: str = _key("project", "what eq. 8 leaves the particles to carry: project (u**, "
-                           "the paper's) or reflect (at every even step 2 u** - u*, the "
-                           "projection's gradient applied twice: the divergence of the last "
-                           "move turned back instead of removed with its energy, "
-                           "advection-reflection; water alone)", choices=("project", "reflect"))
+                           "the paper's) or reflect (at every odd step 2 u** - u* + dt f_w, the "
+                           "pressure's impulse less its hydrostatic part applied twice, a free "
+                           "body's with the water's: the divergence of the last move turned "
+                           "back instead of removed with its energy, advection-reflection)",
+                           choices=("project", "reflect"))
     inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
                                 "like the nodes under it [node spacings] (MPS operators are "
                                 "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)
