@@ -35,6 +35,23 @@ def test_a_bell_that_never_deforms_stays_and_leaves_still_water_still():
     assert np.abs(sim.velocity()).max() < 1e-6
 
 
+def test_a_reflecting_bell_records_the_velocity_it_moved_at(tmp_path):
+    """method.projection = reflect: the bell keeps 2 V - V_n at odd steps, but run.h5's body_v
+    is the velocity it moved at, dy/dt of body_y to round-off, at every step; it swims the
+    first cycle within 10% of the plain projection's (measured 1.95 against 2.05 mm at 50 x
+    50)."""
+    distance = {}
+    for projection in ("project", "reflect"):
+        summary, _ = _run("time.end=1.0", f"method.projection={projection}",
+                          out=tmp_path / projection)
+        assert summary.error is None
+        distance[projection] = summary.swim["distance"]
+    with h5py.File(tmp_path / "reflect" / "run.h5", "r") as f:
+        t, y, v = f["steps/time"][:], f["steps/body_y"][:], f["steps/body_v"][:]
+    np.testing.assert_allclose(np.diff(y) / np.diff(t), v[1:], rtol=0, atol=1e-12)
+    assert distance["reflect"] == pytest.approx(distance["project"], rel=0.1)
+
+
 def test_a_struck_rigid_bell_shares_its_momentum_with_the_water(device):
     """V1 = m V0 / (m + m_a), with m_a = 2 T / V1^2 measured independently from the kinetic
     energy T of the projected water (the pressure impulse's work): within 5% (measured -3.8%

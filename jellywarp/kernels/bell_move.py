@@ -161,6 +161,8 @@ def record_body(acc: wp.array2d(dtype=wp.float64), stroke: Stroke, body: Body,
     bending = stroke.bending[b, stroke_row(stroke, step, b, 1)]
     history[b, row, H_BODY_Y] = body.y[b] + body.shift[b]
     history[b, row, H_BODY_V] = body.v[b]
+    if params.reflecting == 1 and step[b] % 2 == 1:   # it keeps the reflected; it moved at this
+        history[b, row, H_BODY_V] = body.v_implicit[b]
     history[b, row, H_ADDED_MASS] = body.added_mass[b]
     history[b, row, H_BENDING_ENERGY] = bending
     history[b, row, H_FORCE_WALL] = body.force_wall[b]
