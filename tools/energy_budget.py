@@ -24,6 +24,7 @@ import warp as wp
 
 from jellywarp.batch import Batch
 from jellywarp.devices import quiet_warp
+from jellywarp.reports.momentum import step_reading
 from jellywarp.run import creature_of
 from jellywarp.scene import load_scene
 
@@ -34,22 +35,20 @@ TAYLOR_GREEN = ["domain.size=[0.2,0.2]", "domain.resolution=[50,50]", "fluid.vis
 def budget(scene, steps: int) -> dict:
     """Mean relative kinetic energy lost per step in each phase (steps 2 .. steps)."""
     batch = Batch(scene, [creature_of(scene)], "cpu")
-    names = [name for name, _ in batch.phases]
-    after_projection = names.index("projection")
     n = batch.N
     energy = lambda u: 0.5 * float((u.numpy()[0, :n] ** 2).sum())
+    read = {}
+    readers = {"predictor": lambda: read.update(star=energy(batch.work.u_star)),
+               "projection": lambda: read.update(proj=energy(batch.work.u_proj)),
+               "diagnostics": lambda: read.update(next=energy(batch.state.u))}
     losses = {"predictor": [], "projection": [], "remap": []}
     for step in range(steps):
         e0 = energy(batch.state.u)
-        batch._run(batch.phases[:after_projection])
-        e_star = energy(batch.work.u_star)
-        batch._run(batch.phases[after_projection:after_projection + 1])
-        e_proj = energy(batch.work.u_proj)
-        batch._run(batch.phases[after_projection + 1:])
+        step_reading(batch, readers)
         if step > 0:   # the first projection meets the initial field, not a moved one
-            losses["predictor"].append((e0 - e_star) / e0)
-            losses["projection"].append((e_star - e_proj) / e0)
-            losses["remap"].append((e_proj - energy(batch.state.u)) / e0)
+            losses["predictor"].append((e0 - read["star"]) / e0)
+            losses["projection"].append((read["star"] - read["proj"]) / e0)
+            losses["remap"].append((read["proj"] - read["next"]) / e0)
     return {k: float(np.mean(v)) for k, v in losses.items()}
 
 

@@ -198,10 +198,10 @@ def check_coupling(scene: Scene) -> None:
             raise SceneError("method.projection = \"reflect\" with a free body under "
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
-    if m.projection == "reflect" and m.remap == "mls2_increment":
-        raise SceneError("method.projection = \"reflect\" with method.remap = \"mls2_increment\":"
-                         " the increment remap adds the fit's change to u**, not to what the "
-                         "particles carry; choose one of the two")
+        if m.remap == "mls2_increment":
+            raise SceneError("method.projection = \"reflect\" with method.remap = "
+                             "\"mls2_increment\": the increment remap adds the fit's change to "
+                             "u**, not to what the particles carry; choose one of the two")
     if m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell):
         raise SceneError("method.remap = \"mls2_increment\" beside a body needs method.coupling "
                          "= \"penalization\" (beside a cut body's wall samples it is unstable: "
