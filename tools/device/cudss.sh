@@ -30,38 +30,28 @@ conv() {   # the 4 D box at h = 1 mm, one cycle, time-boxed to $1 s
     --set "domain.resolution=[400,440]" --set time.end=1.0 --set solver.name=cudss \
     --out runs/conv 2>&1 | grep -v "^place:" | tail -14 | tee -a $OUT/bench$part.log
 }
-if [ "$part" = 00 ]; then  # the shortest: about 4 minutes
-  timeout 80 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
-    | tee $OUT/pytest_cudss.log | tail -15
-  b "aurelia 100x100, cudss, B 1,64"
-  bench 90 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss
-  conv 60
-  exit 0
-fi
-if [ "$part" = 0 ]; then   # the short one, when little device time is left
+first_look() {   # time-boxes [s]: $1 the tests, $2 aurelia 100x100 B 1,64, $3 umfpack B 1,
+  # $4 aurelia_small B 256 (0: left out), $5 the 1 mm cycle; $6, $7 "--graph" or "" for $2, $4
   echo "== pytest tests/test_cudss.py -k cuda"
-  timeout 100 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
+  timeout $1 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
     | tee $OUT/pytest_cudss.log | tail -15
   b "aurelia 100x100, cudss, B 1,64"
-  bench 100 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss --graph
-  b "aurelia_small 50x50, cudss, B 256"
-  bench 70 --scene scenes/aurelia_small.toml --sizes 50 --batch 256 --solver cudss
-  conv 90
-  exit 0
-fi
-if [ "$part" = 1 ]; then
-  echo "== pytest tests/test_cudss.py -k cuda"
-  timeout 130 python3 -m pytest -q -p no:cacheprovider tests/test_cudss.py -k cuda 2>&1 \
-    | tee $OUT/pytest_cudss.log | tail -15
-  b "aurelia 100x100, cudss, B 1,64"
-  bench 110 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss --graph
-  b "aurelia 100x100, umfpack (today's), B 1"
-  bench 45 --scene scenes/aurelia.toml --sizes 100 --batch 1 --solver umfpack
-  b "aurelia_small 50x50, cudss, B 256"
-  bench 90 --scene scenes/aurelia_small.toml --sizes 50 --batch 256 --solver cudss --graph
-  conv 120
-  exit 0
-fi
+  bench $2 --scene scenes/aurelia.toml --sizes 100 --batch 1,64 --solver cudss $6
+  if [ "$3" != 0 ]; then
+    b "aurelia 100x100, umfpack (today's), B 1"
+    bench $3 --scene scenes/aurelia.toml --sizes 100 --batch 1 --solver umfpack
+  fi
+  if [ "$4" != 0 ]; then
+    b "aurelia_small 50x50, cudss, B 256"
+    bench $4 --scene scenes/aurelia_small.toml --sizes 50 --batch 256 --solver cudss $7
+  fi
+  conv $5
+}
+case $part in
+  00) first_look 80 90 0 0 60 "" ""; exit 0 ;;               # the shortest: about 4 minutes
+  0) first_look 100 100 0 70 90 --graph ""; exit 0 ;;        # when little device time is left
+  1) first_look 130 110 45 90 120 --graph --graph; exit 0 ;;
+esac
 b "aurelia 100x100, cudss, B 16"
 bench 60 --scene scenes/aurelia.toml --sizes 100 --batch 16 --solver cudss --graph
 b "aurelia_small 50x50, cudss, B 1,16,64"
