@@ -232,6 +232,76 @@ def test_operators_on_a_jittered_lattice_err_in_proportion_to_the_jitter(device,
         assert 1.5 < large[name].mean() / small[name].mean() < 4.0, name
 
 
+@wp.kernel
+def eval_corrected_gradient(grid: Grid, cut: wp.array3d(dtype=wp.uint8),
+                            phi: wp.array2d(dtype=wp.float64), accel: wp.vec2d,
+                            out: wp.array2d(dtype=wp.vec2d)):
+    b, i = wp.tid()
+    out[b, i] = KO.corrected_gradient_at(grid, cut, b, i, phi, accel)
+
+
+def _cut_by_a_wall(cloud, pts, y_wall):
+    """The pairs that cross the line y = y_wall cut, as a flat wall would cut them."""
+    nbr, count = cloud.nbr.numpy(), cloud.count.numpy()
+    cut = np.zeros(nbr.shape, dtype=np.uint8)
+    for i in range(len(pts)):
+        for k in range(count[i]):
+            cut[i, k] = (pts[i, 1] - y_wall) * (pts[nbr[i, k], 1] - y_wall) < 0
+    return cut
+
+
+def _corrected(cloud, phi, cut, accel=(0.0, 0.0)):
+    f = wp.array(phi[None], dtype=wp.float64, device=cloud.device)
+    out = wp.zeros((1, len(phi)), dtype=wp.vec2d, device=cloud.device)
+    wp.launch(eval_corrected_gradient, (1, len(phi)),
+              [cloud.tables, wp.array(cut[None], dtype=wp.uint8, device=cloud.device), f,
+               wp.vec2d(*accel), out], device=cloud.device)
+    return out.numpy()[0]
+
+
+def test_corrected_gradient_matches_brute_force_and_is_exact_for_linear_fields(device, rng):
+    """method.gradient = corrected (eq. 4 renormalised at cut nodes) against a NumPy
+    transcription on a lattice a wall cuts, with random cuts too; on the truncated supports it
+    is exact for a linear field, where eq. 4 errs by up to half the gradient, and a hydrostatic
+    field's gradient is exact everywhere without the cut pairs' share."""
+    h, n = 0.01, 16
+    pts = jittered_lattice(n, h, 0.0, rng)
+    cloud = Cloud(pts, 2.1 * h, device)
+    re, n0 = cloud.re.numpy(), cloud.n0.numpy()
+    nbr, count = cloud.nbr.numpy(), cloud.count.numpy()
+    cut = _cut_by_a_wall(cloud, pts, 7.4 * h) | (rng.uniform(size=nbr.shape) < 0.1)
+    cut = cut.astype(np.uint8)
+    phi = np.sin(40 * pts[:, 0]) + pts[:, 1] ** 2 * 30
+    d, r, mask, w = brute_force(pts, re)
+    kept = np.zeros_like(mask)
+    for i in range(len(pts)):
+        for k in range(count[i]):
+            kept[i, nbr[i, k]] = not cut[i, k]
+    w = np.where(kept, w, 0.0) / np.where(mask, r**2, 1.0)
+    g = 2 / n0[:, None] * np.einsum("ij,ijk->ik", (phi[None, :] - phi[:, None]) * w, d)
+    m = 2 / n0[:, None, None] * np.einsum("ij,ijk,ijl->ikl", w, d, d)
+    used = np.arange(nbr.shape[1])[None, :] < count[:, None]
+    fix = ((cut * used).sum(axis=1) > 0) & (np.linalg.det(m) >= 0.1)
+    ref = g.copy()
+    ref[fix] = np.linalg.solve(m[fix], g[fix][:, :, None])[:, :, 0]
+    np.testing.assert_allclose(_corrected(cloud, phi, cut), ref, rtol=1e-11, atol=1e-9)
+
+    wall_cut = _cut_by_a_wall(cloud, pts, 7.4 * h)
+    inner = interior(pts, h, n, 2.5) & (wall_cut.sum(axis=1) > 0)
+    x, y = pts[:, 0], pts[:, 1]
+    linear = 3 * x - 2 * y + 1
+    assert inner.sum() >= 20
+    np.testing.assert_allclose(_corrected(cloud, linear, wall_cut)[inner],
+                               np.tile([3.0, -2.0], (inner.sum(), 1)), atol=1e-9)
+    plain = cloud.apply(KO.gradient, linear, wp.vec2d, cut=wall_cut)[inner]
+    assert np.abs(plain - [3.0, -2.0]).max() > 0.5
+    accel = (0.0, -9810.0)
+    hydrostatic = accel[1] * y
+    away = interior(pts, h, n, 2.5)
+    np.testing.assert_allclose(_corrected(cloud, hydrostatic, wall_cut, accel)[away],
+                               np.tile(accel, (away.sum(), 1)), rtol=1e-12, atol=1e-8)
+
+
 def test_continuum_lambda_overweights_the_laplacian(device, rng):
     """The paper's 31/140 r_e^2 is 1.33x smaller than the lattice value at r_e = 2.1 spacings."""
     h, n = 0.01, 16
