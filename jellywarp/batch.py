@@ -229,7 +229,6 @@ class Batch:
                                      [w.u_proj, w.u_rest, s.status, w.u_next])]
         factor = [self._factor] if body.values_change else []
         reflecting = int(self.scene.method.projection == "reflect")
-        corrected = int(self.scene.method.gradient == "corrected")
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),
             ("predictor", [ghost_vectors(s.u),
@@ -255,8 +254,7 @@ class Batch:
                             [w.p_next, m.ghost_src, m.ghost_jump, N, s.status])]),
             ("projection", [self.kernel(K.projection, (B, N),
                                         [grid, now, w.p_next, w.u_star, m.rho, w.dt,
-                                         m.hydrostatic_gradient, corrected, s.status,
-                                         w.u_proj]),
+                                         m.hydrostatic_gradient, s.status, w.u_proj]),
                             ghost_vectors(w.u_proj),
                             self.kernel(KO.divergence, (B, N),
                                         [grid, now.cut, w.u_proj, s.status, w.div_after])]),

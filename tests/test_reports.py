@@ -96,3 +96,49 @@ def test_swimmer_convergence_report_writes_the_distance_table(tmp_path, capsys):
             assert float(r["departure"]) == pytest.approx(abs(float(r["distance"]) / d0 - 1))
     png = (tmp_path / "aurelia_small_swim.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_swimmer_study_reads_the_runs_back(tmp_path, capsys):
+    """tools/swimmer_study.py on three short runs of aurelia_small: each row's mean is that of
+    run.h5's distance per cycle over the chosen cycles, the change is relative to the finer
+    grid, and the CSV holds the same numbers; runs that differ in a setting are refused."""
+    import importlib.util
+
+    import h5py
+
+    from jellywarp.run import run_scene
+    from jellywarp.scene import load_scene
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("swimmer_study",
+                                                  root / "tools" / "swimmer_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    runs = []
+    for n in (24, 32, 40):
+        out = tmp_path / f"n{n}"
+        run_scene(load_scene(root / "scenes" / "aurelia_small.toml",
+                             [f"domain.resolution=[{n},{n}]", "time.end=2"]), out,
+                  progress=False)
+        runs.append(out)
+    table = tmp_path / "study.csv"
+    assert study.main([str(r) for r in runs] + ["--cycles", "1-2", "--csv", str(table)]) == 0
+    printed = capsys.readouterr().out
+    assert "mean of cycles 1-2" in printed and ("observed order" in printed
+                                                or "Richardson:" in printed)
+    rows = list(csv.DictReader(open(table)))
+    assert [float(r["h_m"]) for r in rows] == pytest.approx([0.2 / 24, 0.2 / 32, 0.2 / 40])
+    means = []
+    for r, run in zip(rows, runs):
+        with h5py.File(run / "run.h5") as f:
+            per_cycle = f.attrs["distance_per_cycle"]
+        means.append(per_cycle[:2].mean())
+        assert float(r["mean_m"]) == pytest.approx(means[-1], rel=1e-12)
+        assert float(r["cycle_2_m"]) == pytest.approx(per_cycle[1], rel=1e-12)
+    assert float(rows[1]["change"]) == pytest.approx((means[0] - means[1]) / means[1])
+    other = tmp_path / "nu"
+    run_scene(load_scene(root / "scenes" / "aurelia_small.toml",
+                         ["domain.resolution=[24,24]", "time.end=2", "fluid.viscosity=1e-4"]),
+              other, progress=False)
+    with pytest.raises(SystemExit, match="differ in viscosity"):
+        study.main([str(runs[0]), str(other), "--cycles", "1-2"])

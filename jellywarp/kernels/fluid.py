@@ -34,9 +34,9 @@ from .layout import (ACC_DIV_AFTER, ACC_DIV_BEFORE, ACC_KINETIC, ACC_MAX_SPEED, 
                      FAULT_RESIDUAL, FAULT_SPEED, FLUID_MODULE, H_DT, H_KINETIC_ENERGY,
                      H_MAX_DIVERGENCE, H_MAX_DIVERGENCE_BEFORE, H_MAX_SPEED, H_SOLVER_RESIDUAL,
                      H_TIME, HALF, ONE, RUNNING, TWO, ZERO)
-from .operators import (corrected_gradient_at, cut_hydrostatic_gradient, cut_hydrostatic_laplacian,
-                        divergence_at, ghost_jump_laplacian, gradient_at, is_active, laplacian_at,
-                        pair_kept, weight)
+from .operators import (cut_hydrostatic_gradient, cut_hydrostatic_laplacian, divergence_at,
+                        ghost_jump_laplacian, gradient_at, is_active, laplacian_at, pair_kept,
+                        weight)
 from .structs import BoxWalls, Grid, Pattern, Presence, Progress
 
 
@@ -234,21 +234,17 @@ def combine_pressure(p_a: wp.array2d(dtype=wp.float64), p_b: wp.array2d(dtype=wp
 @wp.kernel(module=FLUID_MODULE)
 def projection(grid: Grid, presence: Presence,
                p: wp.array2d(dtype=wp.float64), u_star: wp.array2d(dtype=wp.vec2d),
-               rho: wp.float64, dt: wp.array(dtype=wp.float64), accel: wp.vec2d, corrected: int,
+               rho: wp.float64, dt: wp.array(dtype=wp.float64), accel: wp.vec2d,
                status: wp.array(dtype=wp.int32), u_new: wp.array2d(dtype=wp.vec2d)):
     """Eq. 8: u** = u* - dt/rho <grad P>, with P [Pa], rho [kg/m^3], dt [s]; across a pair a
     body cuts the pressure goes on as the hydrostatic field of gradient accel = rho f_w [Pa/m]
-    (``pressure_rhs``), that pair's share of eq. 4 added (none where accel = 0). With
-    ``corrected = 1`` the gradient is renormalised where a body cuts (corrected_gradient_at)."""
+    (``pressure_rhs``), that pair's share of eq. 4 added (none where accel = 0)."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
-    if corrected == 1:
-        g = corrected_gradient_at(grid, presence.cut, b, i, p, accel)
-    else:
-        g = gradient_at(grid, presence.cut, b, i, p)
-        if accel[0] != ZERO or accel[1] != ZERO:
-            g += cut_hydrostatic_gradient(grid, presence.cut, b, i, accel)
+    g = gradient_at(grid, presence.cut, b, i, p)
+    if accel[0] != ZERO or accel[1] != ZERO:
+        g += cut_hydrostatic_gradient(grid, presence.cut, b, i, accel)
     u_new[b, i] = u_star[b, i] - g * (dt[b] / rho)
 
 
@@ -281,7 +277,9 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
     if reflecting != 0 and step[b] % 2 == 1:
         v = v + (v - u_star[b, i]) + walled_force * dt[b]
     for a in range(2):
-        periodic = wp.where(a == 1, walls.periodic_y, walls.periodic_x)
+        periodic = walls.periodic_x
+        if a == 1:
+            periodic = walls.periodic_y
         if periodic == 0:
             if p[a] < lo[a]:
                 p[a] = TWO * lo[a] - p[a]
@@ -304,7 +302,9 @@ def step_diagnostics(u: wp.array2d(dtype=wp.vec2d), div_before: wp.array2d(dtype
     """Over creature b's water nodes: acc[b, ACC_KINETIC] += 1/2 rho |u|^2 dA [J/m]; the
     largest |u| [m/s], |div u*| and |div u**| [1/s]."""
     b, i = wp.tid()
-    if status[b] != RUNNING or not is_active(active, b, i):
+    if status[b] != RUNNING:
+        return
+    if not is_active(active, b, i):
         return
     v = u[b, i]
     wp.atomic_add(acc, b, ACC_KINETIC, HALF * rho * wp.dot(v, v) * cell_area)

@@ -251,43 +251,6 @@ def cut_hydrostatic_gradient(grid: Grid, cut: wp.array3d(dtype=wp.uint8), b: int
     return g * (DIM / grid.n0[i])
 
 
-@wp.func
-def corrected_gradient_at(grid: Grid, cut: wp.array3d(dtype=wp.uint8), b: int, i: int,
-                          phi: wp.array2d(dtype=wp.float64), accel: wp.vec2d) -> wp.vec2d:
-    """Eq. 8's pressure gradient with ``method.gradient = corrected`` [Pa/m].
-
-    At a node a body cuts: eq. 4 renormalised, M^-1 g with M = d/n0 sum_j
-    w_ij r r^T / |r|^2 over the kept pairs (r = x_j - x_i), which makes the gradient of a
-    linear field exact on the truncated support (the kernel gradient correction, Bonet & Lok
-    1999; the first order of LSMPS, Tamai & Koshizuka 2014), the hydrostatic field's included,
-    so no cut-pair share is added. M is the identity on an uncut lattice node (its symmetry),
-    which keeps eq. 4 there (to round-off); so do nodes whose kept pairs hardly span the plane
-    (det M < 0.1), with the cut pairs' hydrostatic share as in kernels.fluid.projection."""
-    x = grid.x
-    g = wp.vec2d(ZERO, ZERO)
-    m = wp.mat22d(ZERO, ZERO, ZERO, ZERO)
-    cuts = int(0)
-    for k in range(grid.count[i]):
-        if pair_kept(cut, b, i, k):
-            j = grid.nbr[i, k]
-            r = x[j] - x[i]
-            d2 = wp.dot(r, r)
-            w = weight(wp.sqrt(d2), grid.re[i]) / d2
-            g += r * ((phi[b, j] - phi[b, i]) * w)
-            m += wp.outer(r, r) * w
-        else:
-            cuts += 1
-    scale = DIM / grid.n0[i]
-    g = g * scale
-    m = m * scale
-    if cuts > 0 and wp.determinant(m) >= wp.float64(0.1):
-        return wp.inverse(m) * g
-    if cuts > 0 and (accel[0] != ZERO or accel[1] != ZERO):
-        g += cut_hydrostatic_gradient(grid, cut, b, i, accel)
-    return g
-
-
-
 @wp.kernel(module=FLUID_MODULE)
 def gradient(grid: Grid, cut: wp.array3d(dtype=wp.uint8), phi: wp.array2d(dtype=wp.float64),
              out: wp.array2d(dtype=wp.vec2d)):

@@ -185,18 +185,8 @@ def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment and
     method.projection = reflect can hold: a rigid body the grid does not follow, free only when
     neutrally buoyant and without gravity; the increment remap only without a cut body's wall
-    samples; the reflection with cut bodies, an implicit drive and no weight to reflect; the
-    corrected gradient with cut bodies whose force is not the water's reaction."""
+    samples; the reflection with cut bodies, an implicit drive and no weight to reflect."""
     m, b = scene.method, scene.body
-    if m.gradient == "corrected":
-        if m.coupling == "penalization" and b:
-            raise SceneError("method.gradient = \"corrected\" renormalises eq. 4 where a body "
-                             "cuts pairs; a penalized body cuts none: use method.coupling = "
-                             "\"cut\" or method.gradient = \"mps\"")
-        if scene.bell and scene.bell.pressure_force == "reaction":
-            raise SceneError("method.gradient = \"corrected\" with bell.pressure_force = "
-                             "\"reaction\": the reaction is the momentum eq. 4 gives the water, "
-                             "not the corrected gradient's; use bell.pressure_force = \"wall\"")
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
             raise SceneError("method.projection = \"reflect\" needs method.coupling = \"cut\" "

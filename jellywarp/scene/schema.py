@@ -95,11 +95,6 @@ class Method:
                            "body's with the water's: the divergence of the last move turned "
                            "back instead of removed with its energy, advection-reflection)",
                            choices=("project", "reflect"))
-    gradient: str = _key("mps", "the pressure gradient of eq. 8 at the nodes a body cuts: mps "
-                         "(eq. 4 over the kept pairs, the paper's) or corrected (eq. 4 "
-                         "renormalised by the kept pairs' moment matrix: exact for linear fields "
-                         "on the truncated support; method.coupling = cut)",
-                         choices=("mps", "corrected"))
     inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
                                 "like the nodes under it [node spacings] (MPS operators are "
                                 "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)
