@@ -126,7 +126,8 @@ def test_swimmer_study_reads_the_runs_back(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "mean of cycles 1-2" in printed and ("observed order" in printed
                                                 or "Richardson:" in printed)
-    rows = list(csv.DictReader(open(table)))
+    with open(table) as f:
+        rows = list(csv.DictReader(f))
     assert [float(r["h_m"]) for r in rows] == pytest.approx([0.2 / 24, 0.2 / 32, 0.2 / 40])
     means = []
     for r, run in zip(rows, runs):
