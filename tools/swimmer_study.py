@@ -2,7 +2,8 @@
 
     python tools/swimmer_study.py RUN_DIR [RUN_DIR ...] [--cycles 6-10] [--csv F] [--png F]
 
-Each RUN_DIR holds the run.h5 of one `jellywarp run` of a bell scene (any grid, any settings).
+Each RUN_DIR holds the run.h5 of one complete `jellywarp run` of a bell scene; the runs differ
+in their grid (and may in their step), not in the viscosity or the projection.
 For each run: the node spacing h, the distance per cycle, its mean over ``--cycles``, the change
 from the next coarser run relative to the finer, max over the steps of max|div u**| h / U (U the
 wall's largest normal speed plus the bell's largest speed, as `report coupling` measures it), the
@@ -39,6 +40,8 @@ def read_run(run_dir: Path, first: int, last: int) -> dict:
         row = dict(run=str(run_dir), residual=float(f.attrs["max_solver_residual"]),
                    wall_time=float(f.attrs["wall_time"]), steps=int(f.attrs["steps"]),
                    stopped=str(f.attrs["stopped"]))
+    if row["stopped"]:
+        sys.exit(f"{path}: the run stopped early ({row['stopped']}); finish it with --resume")
     if len(per_cycle) < last:
         sys.exit(f"{path}: {len(per_cycle)} cycles swum, --cycles asks for {first}-{last}")
     h = scene.domain.size[0] / scene.domain.resolution[0]
@@ -57,7 +60,12 @@ def main(argv=None) -> int:
     parser.add_argument("--csv", type=Path)
     parser.add_argument("--png", type=Path)
     args = parser.parse_args(argv)
-    first, last = (int(c) for c in args.cycles.split("-"))
+    try:
+        first, last = (int(c) for c in args.cycles.split("-"))
+    except ValueError:
+        parser.error(f"--cycles {args.cycles}: expected FIRST-LAST, e.g. 6-10")
+    if not 1 <= first <= last:
+        parser.error(f"--cycles {args.cycles}: expected 1 <= FIRST <= LAST")
     rows = sorted((read_run(r, first, last) for r in args.runs), key=lambda r: -r["h"])
     varying = {k for k in ("viscosity", "projection") if len({r[k] for r in rows}) > 1}
     if varying:
