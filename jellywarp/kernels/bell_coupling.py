@@ -9,7 +9,7 @@ from .bell import Body, BodyParams, Stroke, Wall, place_of, stroke_row
 from .fluid import flag
 from .layout import (ACC_FORCE_A, ACC_FORCE_B, ACC_PAPER_PRESSURE, ACC_PAPER_VISCOUS,
                      ACC_PRESSURE_X, ACC_VISCOUS_X, ACC_VISCOUS_Y, BODY_MODULE, DIM,
-                     FAULT_ADDED_MASS, HALF, ONE, RUNNING, TWO, ZERO)
+                     FAULT_ADDED_MASS, HALF, ONE, RUNNING, TWO, ZERO, reflects_at)
 from .operators import cut_hydrostatic_gradient, weight
 from .structs import Grid, Presence, Progress
 
@@ -306,7 +306,7 @@ def move_body(acc: wp.array2d(dtype=wp.float64), body: Body, params: BodyParams,
         force = acc[b, ACC_PAPER_PRESSURE] + acc[b, ACC_PAPER_VISCOUS]
         v_new = body.v[b] + h * force / body.mass[b]
     body.y[b] = body.y[b] + h * v_new
-    if params.reflecting == 1 and progress.step[b] % 2 == 1:
+    if reflects_at(params.reflecting, progress.step[b]):
         body.v[b] = v_new + (v_new - body.v[b])
     else:
         body.v[b] = v_new

@@ -14,7 +14,8 @@ from .layout import (ACC_INSIDE, ACC_KINETIC, ACC_PAPER_PRESSURE, ACC_PAPER_VISC
                      FAULT_INSIDE, FAULT_VELOCITY, H_ADDED_MASS, H_BENDING_ENERGY, H_BODY_V,
                      H_BODY_Y, H_FORCE_PAPER_PRESSURE, H_FORCE_PAPER_VISCOUS,
                      H_FORCE_PRESSURE_X, H_FORCE_TOTAL, H_FORCE_VISCOUS, H_FORCE_VISCOUS_X,
-                     H_FORCE_WALL, H_INSIDE, H_REFLECTED, HIDDEN, ONE, RUNNING, TWO, ZERO)
+                     H_FORCE_WALL, H_INSIDE, H_REFLECTED, HIDDEN, ONE, RUNNING, TWO, ZERO,
+                     reflects_at)
 from .structs import Presence, Progress
 
 
@@ -160,9 +161,9 @@ def record_body(acc: wp.array2d(dtype=wp.float64), stroke: Stroke, body: Body,
     row = step[b] % history.shape[1]
     bending = stroke.bending[b, stroke_row(stroke, step, b, 1)]
     history[b, row, H_BODY_Y] = body.y[b] + body.shift[b]
-    history[b, row, H_BODY_V] = body.v[b]
-    if params.reflecting == 1 and step[b] % 2 == 1:   # it keeps the reflected; it moved at this
-        history[b, row, H_BODY_V] = body.v_implicit[b]
+    # a reflecting body keeps the reflected velocity; the record is the one it moved at
+    history[b, row, H_BODY_V] = wp.where(reflects_at(params.reflecting, step[b]),
+                                         body.v_implicit[b], body.v[b])
     history[b, row, H_ADDED_MASS] = body.added_mass[b]
     history[b, row, H_BENDING_ENERGY] = bending
     history[b, row, H_FORCE_WALL] = body.force_wall[b]

@@ -1,5 +1,6 @@
 """What the kernels and the host agree on: the Warp modules the kernels compile into, the
-float64 constants, a creature's status and fault codes, the columns of the per-step
+float64 constants, a creature's status and fault codes, the steps the reflection acts at, the
+columns of the per-step
 accumulators, and the one record layout of a step from which both the kernels' column
 constants (``H_<NAME>``) and the host's field names (jellywarp.records) come.
 
@@ -24,6 +25,15 @@ HIDDEN = wp.constant(wp.float64(1.0e9))   # where samples that carry no water ar
 RUNNING = wp.constant(0)   # status of a creature: still stepping
 DONE = wp.constant(1)      # ran all its steps
 FAILED = wp.constant(2)    # stopped by a check (fault says which)
+
+
+@wp.func
+def reflects_at(reflecting: int, step: int) -> bool:
+    """Whether method.projection = reflect acts at this step: every odd one (step 0 projects, so
+    a start out of balance is not reflected). The water (kernels.fluid.advect_in_box), a free
+    body (kernels.bell_coupling.move_body) and its record (kernels.bell_move.record_body)."""
+    return reflecting != 0 and step % 2 == 1
+
 
 # columns of the per-creature accumulators acc[b, :], zeroed every step
 ACC_KINETIC = wp.constant(0)      # kinetic energy of the water [J/m]
