@@ -254,8 +254,9 @@ class Batch:
                             [w.p_next, m.ghost_src, m.ghost_jump, N, s.status])]),
             ("projection", [self.kernel(K.projection, (B, N),
                                         [grid, now, w.p_next, w.u_star, m.rho, w.dt,
-                                         m.hydrostatic_gradient, s.status, w.u_proj]),
-                            ghost_vectors(w.u_proj),
+                                         m.hydrostatic_gradient, s.status, w.u_proj])]
+             + body.projection(self)
+             + [ghost_vectors(w.u_proj),
                             self.kernel(KO.divergence, (B, N),
                                         [grid, now.cut, w.u_proj, s.status, w.div_after])]),
             ("move", body.move_body(self)

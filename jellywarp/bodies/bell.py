@@ -224,6 +224,15 @@ class Bells:
                                  w.acc]))
         return out
 
+    def projection(self, batch) -> list:
+        """With method.wall_gradient = closed, the wall's share of eq. 4 in u**."""
+        if batch.scene.method.wall_gradient != "closed":
+            return []
+        m, s, w = batch.model, batch.state, batch.work
+        return [batch.kernel(KC.wall_gradient, (batch.B, self.mw),
+                             [self.wall, w.p_next, self.stroke, self.body, self.params, m.x,
+                              batch.counters, w.u_proj])]
+
     def _velocity(self, batch):
         """The body's velocity over the step: the bell's implicit drive."""
         s, w = batch.state, batch.work

@@ -95,6 +95,11 @@ class Method:
                            "body's with the water's: the divergence of the last move turned "
                            "back instead of removed with its energy, advection-reflection)",
                            choices=("project", "reflect"))
+    wall_gradient: str = _key("cut", "eq. 4 at the nodes a body's wall elements reach: cut (the "
+                              "pairs through the body left out) or closed (their truncated "
+                              "support closed by the wall pressure, sum psi (P_e - P_i) n ds / "
+                              "A: the adjoint of eq. 9's wall flux, with which the projection "
+                              "amplifies no mode beside the wall)", choices=("cut", "closed"))
     inactive_band: float = _key(0.3, "nodes closer than this to a body's contour are inactive, "
                                 "like the nodes under it [node spacings] (MPS operators are "
                                 "singular for close pairs)", lo=0.0, hi=1.0, lo_open=True)
