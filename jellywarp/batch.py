@@ -119,18 +119,22 @@ class Work:
         self.x_moved_flat = self.x_moved.flatten()
         self.u_moved_flat = self.u_moved.flatten()
         self.moved_points_flat = self.moved_points.flatten()
-        if batch.scene.method.remap == "mls2_increment":   # the particles at rest, hashed once
-            if body.samples:
-                raise ValueError("method.remap = mls2_increment: a body with wall samples "
-                                 "(method.coupling = cut) is not supported")
-            rest = np.repeat(m.x.numpy()[None], B, axis=0)
-            self.x_rest_flat = wp.array(rest.reshape(-1, 2), **vec)
-            points = np.concatenate([rest, np.zeros((B, NG, 1))], axis=2).reshape(-1, 3)
+        if batch.scene.method.remap == "mls2_increment":   # the samples at rest (kernels.remap)
+            S = self.samples
+            rest = np.zeros((B, S, 2))
+            rest[:, :NG] = m.x.numpy()[None]   # the nodes and ghosts; a body's kernel hides some
+            self.x_rest = wp.array(rest, **vec)
+            self.x_rest_flat = self.x_rest.flatten()
+            self.rest_points = wp.array(np.concatenate([rest, np.zeros((B, S, 1))], axis=2)
+                                        .astype(np.float32), dtype=wp.vec3, device=dev)
+            self.rest_points_flat = self.rest_points.flatten()
             self.rest_hash = wp.HashGrid(*m.hash_dims, device=dev)
-            self.rest_hash.build(wp.array(points.astype(np.float32), dtype=wp.vec3, device=dev),
-                                 radius=float(m.remap_radius), groups=self.groups)
-            self.u_rest = wp.zeros((B, NG), **vec)
-            self.u_proj_flat = self.u_proj.flatten()
+            self.rest_hash.reserve(B * S, with_groups=True)
+            self.rest_hash.build(self.rest_points_flat, radius=float(m.remap_radius),
+                                 groups=self.groups)
+            self.u_rest = wp.zeros((B, S), **vec)
+            self.u_rest_flat = self.u_rest.flatten()
+            self.fit_rest = wp.zeros((B, NG), **vec)
 
 
 class Batch:
@@ -220,15 +224,23 @@ class Batch:
         walls.lo, walls.hi = wp.vec2d(*m.grid.lo), wp.vec2d(*m.grid.hi)
         walls.periodic_x, walls.periodic_y = int(m.grid.periodic[0]), int(m.grid.periodic[1])
         remap = KR.remap_shepard if self.scene.method.remap == "shepard" else KR.remap_mls2
-        increment = []
-        if self.scene.method.remap == "mls2_increment":
-            increment = [self.kernel(KR.remap_mls2, (B, N),
-                                     [w.rest_hash.id, w.x_rest_flat, w.u_proj_flat, m.x,
-                                      m.remap_radius, after, s.status, w.u_rest]),
-                         self.kernel(KR.remap_increment, (B, N),
-                                     [w.u_proj, w.u_rest, s.status, w.u_next])]
-        factor = [self._factor] if body.values_change else []
+        increment, rest_positions = [], []
         reflecting = int(self.scene.method.projection == "reflect")
+        if self.scene.method.remap == "mls2_increment":
+            rest_positions = body.rest_positions(self)
+            rebuild = [self.kernel(K.moved_grid_points, (B, w.samples),
+                                   [w.x_rest, w.rest_points]), self._build_rest_hash]
+            increment = ([self.kernel(KR.rest_values, (B, w.samples),
+                                      [w.u_proj, w.u_star, m.hydrostatic, w.dt, reflecting,
+                                       s.step_count, N + G, w.u_moved, s.status, w.u_rest])]
+                         + (rebuild if rest_positions else [])
+                         + [self.kernel(KR.remap_mls2, (B, N),
+                                        [w.rest_hash.id, w.x_rest_flat, w.u_rest_flat, m.x,
+                                         m.remap_radius, now, s.status, w.fit_rest]),
+                            self.kernel(KR.remap_increment, (B, N),
+                                        [w.u_rest, w.fit_rest, now, after, s.status,
+                                         w.u_next])])
+        factor = [self._factor] if body.values_change else []
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),
             ("predictor", [ghost_vectors(s.u),
@@ -259,7 +271,7 @@ class Batch:
              + [ghost_vectors(w.u_proj),
                             self.kernel(KO.divergence, (B, N),
                                         [grid, now.cut, w.u_proj, s.status, w.div_after])]),
-            ("move", body.move_body(self)
+            ("move", rest_positions + body.move_body(self)
              + [self.kernel(K.advect_in_box, (B, N),
                             [m.x, w.u_proj, w.u_star, w.dt, walls, reflecting,
                              m.hydrostatic, s.step_count,
@@ -294,6 +306,11 @@ class Batch:
         w = self.work
         w.moved_hash.build(w.moved_points_flat, radius=float(self.model.remap_radius),
                            groups=w.groups)
+
+    def _build_rest_hash(self) -> None:
+        w = self.work
+        w.rest_hash.build(w.rest_points_flat, radius=float(self.model.remap_radius),
+                          groups=w.groups)
 
     def _factor(self) -> None:
         self.solver.factor(self.values, self.work.running)

@@ -65,4 +65,4 @@ class WaterOnly:
         return []
 
     placement = predictor = pressure_sources = pressure_forces = move_body = initial
-    move_particles = classify_next = after_remap = record = projection = initial
+    move_particles = classify_next = after_remap = record = projection = rest_positions = initial

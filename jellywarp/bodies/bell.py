@@ -240,6 +240,13 @@ class Bells:
                             [w.acc, self.body, self.params, w.dt, s.status, s.fault,
                              s.fault_value])
 
+    def rest_positions(self, batch) -> list:
+        """method.remap = mls2_increment: the samples at rest, before the body moves."""
+        m, B, N, G, s, w = batch.model, batch.B, batch.N, batch.G, batch.state, batch.work
+        return [batch.kernel(KM.rest_positions, (B, w.samples),
+                             [m.x, self.active, self.stroke, self.body, N + G, self.params,
+                              batch.counters, w.x_rest])]
+
     def move_body(self, batch) -> list:
         """The eqs. 10-12 force on the wall elements, and the body's move."""
         m, B, s, w = batch.model, batch.B, batch.state, batch.work

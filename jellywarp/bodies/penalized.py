@@ -107,7 +107,7 @@ class PenalizedBodies:
         return []
 
     predictor = pressure_sources = pressure_forces = move_body = move_particles = placement
-    classify_next = projection = placement
+    classify_next = projection = rest_positions = placement
 
     def after_remap(self, batch) -> list:
         """The body moves on by dt V (with the water it covered), then holds the remapped water

@@ -110,6 +110,34 @@ def wall_samples(stroke: Stroke, body: Body, first: int, params: BodyParams,
 
 
 @wp.kernel(module=BODY_MODULE)
+def rest_positions(nodes: wp.array(dtype=wp.vec2d), active: wp.array2d(dtype=wp.int32),
+                   stroke: Stroke, body: Body, first: int, params: BodyParams,
+                   progress: Progress, x: wp.array2d(dtype=wp.vec2d)):
+    """method.remap = mls2_increment: the samples at rest, slot for slot with the moved ones
+    (before the body moves): the nodes (under the body now hidden) and the ghosts where they
+    are, wall element e of this step's row at the body's place now, as wall_samples puts the
+    next row's (hidden where either row has no element e)."""
+    status = progress.status
+    b, j = wp.tid()
+    if status[b] != RUNNING:
+        return
+    if j < first:
+        x[b, j] = nodes[j]
+        if j < active.shape[1]:
+            if active[b, j] == 0:
+                x[b, j] = wp.vec2d(HIDDEN, HIDDEN)
+        return
+    e = j - first
+    row = stroke_row(stroke, progress.step, b, 0)
+    ahead = stroke_row(stroke, progress.step, b, 1)
+    if params.slip_wall == 0 and e < stroke.wall_count[b, row] and e < stroke.wall_count[b, ahead]:
+        x[b, j] = (stroke.wall_x[b, row, e] + place_of(body, b)
+                   + stroke.wall_n[b, row, e] * params.sample_offset)
+    else:
+        x[b, j] = wp.vec2d(HIDDEN, HIDDEN)
+
+
+@wp.kernel(module=BODY_MODULE)
 def set_inactive_velocity(active: wp.array2d(dtype=wp.int32), body: Body,
                           status: wp.array(dtype=wp.int32), u: wp.array2d(dtype=wp.vec2d)):
     """Nodes under the body move with it [m/s]."""

@@ -33,7 +33,7 @@ from .layout import (ACC_DIV_AFTER, ACC_DIV_BEFORE, ACC_KINETIC, ACC_MAX_SPEED, 
                      FAILED, FAULT_CFL, FAULT_DIVERGENCE, FAULT_KINETIC, FAULT_NONE,
                      FAULT_RESIDUAL, FAULT_SPEED, FLUID_MODULE, H_DT, H_KINETIC_ENERGY,
                      H_MAX_DIVERGENCE, H_MAX_DIVERGENCE_BEFORE, H_MAX_SPEED, H_SOLVER_RESIDUAL,
-                     H_TIME, HALF, ONE, RUNNING, TWO, ZERO, reflects_at)
+                     H_TIME, HALF, ONE, RUNNING, TWO, ZERO, carried_velocity)
 from .operators import (cut_hydrostatic_gradient, cut_hydrostatic_laplacian, divergence_at,
                         ghost_jump_laplacian, gradient_at, is_active, laplacian_at, pair_kept,
                         weight)
@@ -272,10 +272,8 @@ def advect_in_box(x: wp.array(dtype=wp.vec2d), u: wp.array2d(dtype=wp.vec2d),
         return
     lo = walls.lo
     hi = walls.hi
-    v = u[b, i]
-    p = x[i] + v * dt[b]
-    if reflects_at(reflecting, step[b]):
-        v = v + (v - u_star[b, i]) + walled_force * dt[b]
+    p = x[i] + u[b, i] * dt[b]
+    v = carried_velocity(u[b, i], u_star[b, i], walled_force, dt[b], reflecting, step[b])
     for a in range(2):
         periodic = walls.periodic_x
         if a == 1:

@@ -35,6 +35,17 @@ def reflects_at(reflecting: int, step: int) -> bool:
     return reflecting != 0 and step % 2 == 1
 
 
+@wp.func
+def carried_velocity(u_proj: wp.vec2d, u_star: wp.vec2d, walled_force: wp.vec2d,
+                     dt: wp.float64, reflecting: int, step: int) -> wp.vec2d:
+    """What a particle carries from its node into the move [m/s]: u**, or with
+    method.projection = reflect at odd steps 2 u** - u* + dt f_w (kernels.fluid.advect_in_box;
+    the increment remap's values at rest, kernels.remap.rest_values)."""
+    if reflects_at(reflecting, step):
+        return u_proj + (u_proj - u_star) + walled_force * dt
+    return u_proj
+
+
 # columns of the per-creature accumulators acc[b, :], zeroed every step
 ACC_KINETIC = wp.constant(0)      # kinetic energy of the water [J/m]
 ACC_MAX_SPEED = wp.constant(1)    # max |u| [m/s]

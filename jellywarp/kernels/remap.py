@@ -8,8 +8,8 @@ kernels/fluid.py.
 import warp as wp
 
 from .geometry import crosses_contour
-from .layout import FAR, FLUID_MODULE, ONE, RUNNING, ZERO
-from .operators import weight
+from .layout import FAR, FLUID_MODULE, ONE, RUNNING, ZERO, carried_velocity
+from .operators import is_active, weight
 from .structs import Presence
 
 mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
@@ -204,16 +204,38 @@ def remap_mls2(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
 
 
 @wp.kernel(module=FLUID_MODULE)
-def remap_increment(u_proj: wp.array2d(dtype=wp.vec2d), u_rest: wp.array2d(dtype=wp.vec2d),
-                    status: wp.array(dtype=wp.int32), u_nodes: wp.array2d(dtype=wp.vec2d)):
-    """method.remap = mls2_increment: u_i = u**_i + R(x moved)[u**]_i - R(x at rest)[u**]_i.
-    The quadratic fit R is not interpolating: applied to particles that did not move it still
-    smooths, by the same amount every step whatever dt, a numerical viscosity of order h^2/dt
-    where the field is not quadratic (next to a body). Only the fit's change by the move is
-    kept, so particles at rest remap to themselves; where the field is quadratic both fits are
-    exact and this is the plain remap."""
+def rest_values(u_proj: wp.array2d(dtype=wp.vec2d), u_star: wp.array2d(dtype=wp.vec2d),
+                walled_force: wp.vec2d, dt: wp.array(dtype=wp.float64), reflecting: int,
+                step: wp.array(dtype=wp.int32), num_nodes: int, u_moved: wp.array2d(dtype=wp.vec2d),
+                status: wp.array(dtype=wp.int32), u_rest: wp.array2d(dtype=wp.vec2d)):
+    """method.remap = mls2_increment: the samples at rest carry what the moved ones carry,
+    slot for slot: a node's (and a ghost's) carried velocity before any wall reflects it
+    (layout.carried_velocity), a wall sample's the wall's new velocity (u_moved)."""
+    b, j = wp.tid()
+    if status[b] != RUNNING:
+        return
+    if j < num_nodes:
+        u_rest[b, j] = carried_velocity(u_proj[b, j], u_star[b, j], walled_force, dt[b],
+                                        reflecting, step[b])
+    else:
+        u_rest[b, j] = u_moved[b, j]
+
+
+@wp.kernel(module=FLUID_MODULE)
+def remap_increment(u_rest: wp.array2d(dtype=wp.vec2d), fit_rest: wp.array2d(dtype=wp.vec2d),
+                    now: Presence, after: Presence, status: wp.array(dtype=wp.int32),
+                    u_nodes: wp.array2d(dtype=wp.vec2d)):
+    """method.remap = mls2_increment: u_i = c_i + R(x moved)[c]_i - R(x at rest)[c]_i, c what
+    the particles carry (rest_values). The quadratic fit R is not interpolating: applied to
+    particles that did not move it still smooths, by the same amount every step whatever dt,
+    a numerical viscosity of order h^2/dt where the field is not quadratic (next to a body).
+    Only the fit's change by the move is kept, so particles at rest remap to themselves; where
+    the field is quadratic both fits are exact and this is the plain remap. A node the body
+    covers or uncovers in the step keeps the plain fit. Beside a cut body it is stable only with
+    method.wall_gradient = closed (the cut gradient's projection amplifies modes by the wall,
+    which the plain fit's smoothing damps)."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
-    u_nodes[b, i] = u_proj[b, i] + (u_nodes[b, i] - u_rest[b, i])
-
+    if is_active(now.active, b, i) and is_active(after.active, b, i):
+        u_nodes[b, i] = u_rest[b, i] + (u_nodes[b, i] - fit_rest[b, i])

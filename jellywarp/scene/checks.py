@@ -184,8 +184,9 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment and
     method.projection = reflect can hold: a rigid body the grid does not follow, free only when
-    neutrally buoyant and without gravity; the increment remap only without a cut body's wall
-    samples; the reflection with cut bodies, an implicit drive and no weight to reflect."""
+    neutrally buoyant and without gravity; the increment remap beside a cut body only with the
+    closed wall gradient; the reflection with cut bodies, an implicit drive and no weight to
+    reflect."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
@@ -198,14 +199,13 @@ def check_coupling(scene: Scene) -> None:
             raise SceneError("method.projection = \"reflect\" with a free body under "
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
-        if m.remap == "mls2_increment":
-            raise SceneError("method.projection = \"reflect\" with method.remap = "
-                             "\"mls2_increment\": the increment remap adds the fit's change to "
-                             "u**, not to what the particles carry; choose one of the two")
-    if m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell):
-        raise SceneError("method.remap = \"mls2_increment\" beside a body needs method.coupling "
-                         "= \"penalization\" (beside a cut body's wall samples it is unstable: "
-                         "docs/validation.md, \"The near-body coupling against known answers\")")
+    if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
+            and m.wall_gradient != "closed"):
+        raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
+                         "method.wall_gradient = \"closed\": with the cut gradient the "
+                         "projection amplifies modes by the wall, which only the plain fit's "
+                         "smoothing damps (docs/validation.md, \"The projection beside the "
+                         "wall\")")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:
