@@ -13,7 +13,6 @@ import scipy.sparse as sp
 
 from jellywarp.batch import Batch
 from jellywarp.domain import NodeGrid
-from jellywarp.errors import SceneError
 from jellywarp.fluid import FluidModel
 from jellywarp.run import creature_of, run_scene
 from jellywarp.scene import load_scene
@@ -163,15 +162,16 @@ def test_reflection_gives_back_most_of_what_the_projection_takes():
         assert summary.error is None and summary.max_solver_residual < 1e-10
         extra[projection] = measure(sc, sim, tracker)["nu_effective"] - 1e-5
     assert 0 < extra["reflect"] < 0.25 * extra["project"], extra
-    sc = scene("still_water", "domain.resolution=[20, 16]", "domain.size=[0.25, 0.2]",
-               "domain.periodic=[true, false]", "initial.velocity=uniform",
-               "initial.amplitude=0.05", "domain.bottom_velocity=[0.05, 0.0]",
-               "domain.top_velocity=[0.05, 0.0]", "time.velocity_scale=0.05", "time.end=0.5",
-               "method.projection=reflect")
-    summary, sim = run_scene(sc, None, progress=False)
-    np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
-    with pytest.raises(SceneError, match="mls2_increment"):
-        scene("taylor_green", "method.projection=reflect", "method.remap=mls2_increment")
+    stream = ("domain.resolution=[20, 16]", "domain.size=[0.25, 0.2]",
+              "domain.periodic=[true, false]", "initial.velocity=uniform",
+              "initial.amplitude=0.05", "domain.bottom_velocity=[0.05, 0.0]",
+              "domain.top_velocity=[0.05, 0.0]", "time.velocity_scale=0.05", "time.end=0.5",
+              "method.projection=reflect")
+    # with the increment remap too, on what the particles carry
+    for remap in ("mls2", "mls2_increment"):
+        summary, sim = run_scene(scene("still_water", *stream, f"method.remap={remap}"), None,
+                                 progress=False)
+        np.testing.assert_allclose(sim.velocity(), [[0.05, 0.0]] * sim.N, rtol=0, atol=1e-12)
 
 
 def test_projection_removes_more_divergence_as_resolution_grows():

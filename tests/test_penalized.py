@@ -174,11 +174,3 @@ def test_increment_remap_leaves_particles_at_rest_and_quadratics_alone():
     _, increment = _remap_once("mls2_increment", quad, dt=1e-3)
     inner = np.all(np.abs(_nodes(30) - 0.1) < 0.1 - 4 * 0.2 / 30, axis=1)   # not periodic there
     assert np.abs(plain - increment)[inner].max() < 1e-12
-
-
-def test_increment_remap_is_refused_beside_a_cut_body():
-    scene = load_scene(SCENES / "still_water.toml", ["domain.resolution=[20,20]",
-                                                      "method.remap=mls2_increment"])
-    body = Creature(1e-3, 1, strokes.rigid(strokes.circle(R, 64), 0.005), origin=(0.1, 0.1))
-    with pytest.raises(ValueError, match="mls2_increment"):
-        Batch(scene, [body], "cpu")

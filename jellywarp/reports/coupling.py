@@ -34,6 +34,15 @@ STUDY = {
                            "V(2 s) / V1 within 2% whatever dt"),
     "coasting_penalized_increment": ((0.1, 0.025, 0.00625), (0.1, 0.05),
                                      "V(2 s) / V1 within 2% whatever dt"),
+    "coasting_closed": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
+    "momentum_cylinder_closed": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
+    "momentum_bell_closed": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
+    "divergence_closed": (("aurelia_small", "aurelia"), ("aurelia_small",),
+                          "max|div u**| h / U <= 0.02"),
+    "divergence_cylinder_closed": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
+    "oscillating_closed": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
+    "towed_re20_closed": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
+    "towed_re40_closed": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "oscillating": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
     "towed_re20": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "towed_re40": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
@@ -74,7 +83,8 @@ def verdict(case: str, rows: list) -> bool:
 
 # a case's name ending in one of these runs its base case with these scene keys (the first
 # suffix that matches)
-VARIANTS = {"_penalized_increment": ["method.coupling=penalization",
+VARIANTS = {"_closed": ["method.wall_gradient=closed", "method.remap=mls2_increment"],
+            "_penalized_increment": ["method.coupling=penalization",
                                      "method.remap=mls2_increment"],
             "_penalized": ["method.coupling=penalization"],
             "_linear": ["method.wall_interpolation=linear"],
