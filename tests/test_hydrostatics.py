@@ -106,8 +106,8 @@ def test_a_channel_under_gravity_flows_as_without():
 
 
 @pytest.mark.parametrize("force, projection", [((0.0, G), "project"), ((3.0, G), "project"),
-                                               ((3.0, G), "reflect")],
-                         ids=["gravity", "tilted", "tilted_reflect"])
+                                               ((3.0, G), "reflect"), ((3.0, G), "closed")],
+                         ids=["gravity", "tilted", "tilted_reflect", "tilted_closed"])
 def test_water_around_a_body_held_at_rest_stays_still(device, force, projection):
     """A rigid cylinder (R = 25 mm, 32 x 32) held at rest (mass 1e30 kg/m) in water at rest
     under gravity: max |u| below 1e-10 m/s over 100 steps of 10 ms (measured 5e-15), P =
@@ -116,10 +116,14 @@ def test_water_around_a_body_held_at_rest_stays_still(device, force, projection)
     wall flux is that of u* - dt f; without that the water next to the body reached 4.5e-3
     m/s in one step of 1 ms (eq. 4 over the kept pairs alone gives a linear field a gradient
     up to g/2 off there). With method.projection = reflect too (the body's velocity and the
-    water's reflected, less the hydrostatic part)."""
+    water's reflected, less the hydrostatic part); and with both the reflection and the closed
+    wall gradient with the increment remap ("closed")."""
+    sets = ([f"method.projection={projection}"] if projection != "closed" else
+            ["method.projection=reflect", "method.wall_gradient=closed",
+             "method.remap=mls2_increment"])
     _, batch = _batch("still_water", ["domain.resolution=[32,32]",
-                                      f"fluid.body_force={list(force)}",
-                                      f"method.projection={projection}"], device, 100, dt=0.01,
+                                      f"fluid.body_force={list(force)}", *sets],
+                      device, 100, dt=0.01,
                       stroke=lambda s: strokes.rigid(strokes.circle(0.025, 64), 0.5 * 0.2 / 32))
     batch.bodies.body.mass.fill_(1e30)
     rec = _run(batch, 100)

@@ -230,7 +230,7 @@ class Bells:
             return []
         m, s, w = batch.model, batch.state, batch.work
         return [batch.kernel(KC.wall_gradient, (batch.B, self.mw),
-                             [self.wall, w.p_next, self.stroke, self.body, self.params, m.x,
+                             [self.wall, w.p_next, self.stroke, self.params, m.x,
                               batch.counters, w.u_proj])]
 
     def _velocity(self, batch):

@@ -56,12 +56,13 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
 
 
 @wp.kernel(module=BODY_MODULE)
-def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke, body: Body,
+def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke,
                   params: BodyParams, x: wp.array(dtype=wp.vec2d), progress: Progress,
                   u_new: wp.array2d(dtype=wp.vec2d)):
     """method.wall_gradient = closed: the wall's share of eq. 4 at the nodes of its stencils,
     u** -= dt/rho g_i with g_i = -sum_e psi_ie (P_e - P_i) n_e ds_e / A [Pa/m], P_e = sum_j
-    psi_je P_j (less the hydrostatic difference rho f_w.(x_e - x_i) under a body force).
+    psi_je P_j, taken of P - rho f_w.x under a body force f_w (so the hydrostatic pressure,
+    whose cut pairs kernels.fluid.projection completes, pushes nothing here).
 
     It is the adjoint of wall_source's flux (the gradient -dt/rho D^T of the divergence eq. 9's
     right side is built from), in difference form so a constant pressure pushes nothing: the
@@ -77,16 +78,16 @@ def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke, b
     row = stroke_row(stroke, step, b, 0)
     if e >= stroke.wall_count[b, row]:
         return
+    accel = params.hydrostatic * params.rho
     pe = ZERO
     for s in range(wall.count[b, e]):
-        pe += wall.psi[b, e, s] * p[b, wall.index[b, e, s]]
-    xe = place_of(body, b) + stroke.wall_x[b, row, e]
+        j = wall.index[b, e, s]
+        pe += wall.psi[b, e, s] * (p[b, j] - wp.dot(accel, x[j]))
     push = stroke.wall_n[b, row, e] * (stroke.wall_ds[b, row, e] * dt[b]
                                        / (params.rho * params.cell_area))
-    accel = params.hydrostatic * params.rho
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
-        jump = pe - p[b, i] - wp.dot(accel, xe - x[i])
+        jump = pe - (p[b, i] - wp.dot(accel, x[i]))
         wp.atomic_add(u_new, b, i, push * (wall.psi[b, e, s] * jump))
 
 
