@@ -229,7 +229,8 @@ class Batch:
         if self.scene.method.remap == "mls2_increment":
             rest_positions = body.rest_positions(self)
             rebuild = [self.kernel(K.moved_grid_points, (B, w.samples),
-                                   [w.x_rest, w.rest_points]), self._build_rest_hash]
+                                   [w.x_rest, w.rest_points]),
+                       self._hashing(w.rest_hash, w.rest_points_flat)]
             increment = ([self.kernel(KR.rest_values, (B, w.samples),
                                       [w.u_proj, w.u_star, m.hydrostatic, w.dt, reflecting,
                                        s.step_count, N + G, w.u_moved, s.status, w.u_rest])]
@@ -281,7 +282,8 @@ class Batch:
                                                        m.ghost_offset, N, s.status]),
                 ghost_vectors(w.u_moved),
                 self.kernel(K.moved_grid_points, (B, w.samples), [w.x_moved, w.moved_points])]),
-            ("remap", [self._build_hash] + body.classify_next(self)
+            ("remap", [self._hashing(w.moved_hash, w.moved_points_flat)]
+             + body.classify_next(self)
              + [self.kernel(remap, (B, N),
                             [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x,
                              m.remap_radius, after, s.status, w.u_next])]
@@ -302,15 +304,10 @@ class Batch:
                                                         N, s.status, s.u, s.p]),
                    self.kernel(K.end_step, B, [self.counters])])
 
-    def _build_hash(self) -> None:
-        w = self.work
-        w.moved_hash.build(w.moved_points_flat, radius=float(self.model.remap_radius),
-                           groups=w.groups)
-
-    def _build_rest_hash(self) -> None:
-        w = self.work
-        w.rest_hash.build(w.rest_points_flat, radius=float(self.model.remap_radius),
-                          groups=w.groups)
+    def _hashing(self, grid, points):
+        """The action that hashes ``points`` (grouped by creature) into ``grid``."""
+        radius, groups = float(self.model.remap_radius), self.work.groups
+        return lambda: grid.build(points, radius=radius, groups=groups)
 
     def _factor(self) -> None:
         self.solver.factor(self.values, self.work.running)
