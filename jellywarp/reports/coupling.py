@@ -35,6 +35,8 @@ STUDY = {
     "coasting_penalized_increment": ((0.1, 0.025, 0.00625), (0.1, 0.05),
                                      "V(2 s) / V1 within 2% whatever dt"),
     "coasting_closed": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
+    "coasting_closed_pairs": ((0.1, 0.025, 0.00625), (0.1, 0.05),
+                              "V(2 s) / V1 within 2% whatever dt"),
     "momentum_cylinder_closed": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_bell_closed": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
     "divergence_closed": (("aurelia_small", "aurelia"), ("aurelia_small",),
@@ -83,7 +85,9 @@ def verdict(case: str, rows: list) -> bool:
 
 # a case's name ending in one of these runs its base case with these scene keys (the first
 # suffix that matches)
-VARIANTS = {"_closed": ["method.wall_gradient=closed", "method.remap=mls2_increment"],
+VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_increment",
+                              "method.wall_viscosity=pairs"],
+            "_closed": ["method.wall_gradient=closed", "method.remap=mls2_increment"],
             "_penalized_increment": ["method.coupling=penalization",
                                      "method.remap=mls2_increment"],
             "_penalized": ["method.coupling=penalization"],
