@@ -117,10 +117,10 @@ def test_water_around_a_body_held_at_rest_stays_still(device, force, projection)
     m/s in one step of 1 ms (eq. 4 over the kept pairs alone gives a linear field a gradient
     up to g/2 off there). With method.projection = reflect too (the body's velocity and the
     water's reflected, less the hydrostatic part); and with both the reflection and the closed
-    wall gradient with the increment remap ("closed")."""
+    wall gradient, the increment remap and the viscous pairs ("closed")."""
     sets = ([f"method.projection={projection}"] if projection != "closed" else
             ["method.projection=reflect", "method.wall_gradient=closed",
-             "method.remap=mls2_increment"])
+             "method.remap=mls2_increment", "method.wall_viscosity=pairs"])
     _, batch = _batch("still_water", ["domain.resolution=[32,32]",
                                       f"fluid.body_force={list(force)}", *sets],
                       device, 100, dt=0.01,

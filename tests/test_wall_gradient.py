@@ -14,7 +14,8 @@ from jellywarp.scene import SceneError, load_scene
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 R, V0 = 0.025, 0.01
-CLOSED = ("method.wall_gradient=closed", "method.remap=mls2_increment")
+CLOSED = ("method.wall_gradient=closed", "method.remap=mls2_increment",
+          "method.wall_viscosity=pairs")
 
 
 def _cylinder(n, dt, steps, sets=()):
@@ -101,8 +102,8 @@ def test_closed_projection_amplifies_no_mode():
 
 def test_coasting_cylinder_does_not_count_steps_with_the_closed_wall():
     """The struck cylinder coasting 2 s in water: with the plain remap's smoothing at rest it
-    keeps 0.77 of its speed in 20 steps and 0.66 in 80; with the closed wall gradient and the
-    increment remap 0.860 and 0.863 (and 0.863 in 320 steps, measured)."""
+    keeps 0.77 of its speed in 20 steps and 0.66 in 80; with the closed wall gradient, the
+    increment remap and the viscous pairs 0.845 and 0.846 (and 0.846 in 320 steps, measured)."""
     kept = {}
     for sets in ((), CLOSED):
         for steps in (20, 80):
@@ -114,10 +115,21 @@ def test_coasting_cylinder_does_not_count_steps_with_the_closed_wall():
             kept[sets, steps] = v[-1] / v[0]
     assert kept[(), 20] - kept[(), 80] > 0.08, kept
     assert abs(kept[CLOSED, 20] - kept[CLOSED, 80]) < 0.005, kept
-    assert 0.85 < kept[CLOSED, 80] < 0.88, kept
+    assert 0.83 < kept[CLOSED, 80] < 0.86, kept
 
 
-def test_increment_beside_a_cut_body_needs_the_closed_wall():
-    with pytest.raises(SceneError, match="method.wall_gradient"):
-        load_scene(SCENES / "aurelia_small.toml", ["method.remap=mls2_increment"])
-    load_scene(SCENES / "aurelia_small.toml", list(CLOSED))
+def test_increment_beside_a_cut_body_needs_the_closed_wall_and_the_pairs():
+    """Beside a cut body the increment remap needs the closed gradient (stability) and the
+    viscous pairs (particles at rest keep their velocity, so nothing else holds the no-slip);
+    a bell, which cannot have the pairs, keeps the plain remap."""
+    body = SCENES / "validation" / "cylinder_free_periodic.toml"
+    for sets, words in ((["method.remap=mls2_increment"], "method.wall_gradient"),
+                        (list(CLOSED[:2]), "method.wall_viscosity"),
+                        (list(CLOSED), None)):
+        if words is None:
+            load_scene(body, sets)
+            continue
+        with pytest.raises(SceneError, match=words):
+            load_scene(body, sets)
+    with pytest.raises(SceneError, match="mls2_increment|wall_viscosity"):
+        load_scene(SCENES / "aurelia_small.toml", list(CLOSED))

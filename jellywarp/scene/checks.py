@@ -185,7 +185,7 @@ def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment and
     method.projection = reflect can hold: a rigid body the grid does not follow, free only when
     neutrally buoyant and without gravity; the increment remap beside a cut body only with the
-    closed wall gradient; the reflection with cut bodies, an implicit drive and no weight to
+    closed wall gradient and the viscous pairs; the reflection with cut bodies, an implicit drive and no weight to
     reflect."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
@@ -200,12 +200,14 @@ def check_coupling(scene: Scene) -> None:
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
     if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
-            and m.wall_gradient != "closed"):
+            and (m.wall_gradient != "closed" or m.wall_viscosity != "pairs")):
         raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
-                         "method.wall_gradient = \"closed\": with the cut gradient the "
+                         "method.wall_gradient = \"closed\" (with the cut gradient the "
                          "projection amplifies modes by the wall, which only the plain fit's "
-                         "smoothing damps (docs/validation.md, \"The projection beside the "
-                         "wall\")")
+                         "smoothing damps) and method.wall_viscosity = \"pairs\" (particles "
+                         "at rest keep their velocity, so only the viscous pairs hold the "
+                         "no-slip; a [bell] has none yet): docs/validation.md, \"The "
+                         "projection beside the wall\"")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:

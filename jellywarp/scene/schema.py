@@ -54,7 +54,8 @@ class Method:
     remap: str = _key("mls2", "Eulerian remap: mls2 (quadratic moving least squares), "
                       "mls2_increment (its change by the move added to what the particles carry: "
                       "particles at rest remap to themselves; beside a cut body only with "
-                      "method.wall_gradient = closed) or shepard (the paper's)",
+                      "method.wall_gradient = closed and method.wall_viscosity = pairs) or "
+                      "shepard (the paper's)",
                       choices=("mls2", "mls2_increment", "shepard"))
     laplacian_lambda: str = _key("lattice", "lambda of eq. 5: lattice (sum w r^2 / sum w) or "
                                  "continuum (the paper's 31/140 r_e^2)",
