@@ -21,6 +21,7 @@ import h5py
 import numpy as np
 
 from jellywarp.reports.swimmer import richardson
+from jellywarp.scene import SceneError
 from jellywarp.scene.loader import stored_scene
 from jellywarp.swim import kinematics_of
 
@@ -31,7 +32,10 @@ def read_run(run_dir: Path, first: int, last: int) -> dict:
     if not path.is_file():
         sys.exit(f"{run_dir}: no run.h5 (run `jellywarp run ... --out {run_dir}` first)")
     with h5py.File(path, "r") as f:
-        scene = stored_scene(tomllib.loads(f.attrs["scene"]))
+        try:
+            scene = stored_scene(tomllib.loads(f.attrs["scene"]))
+        except SceneError as err:
+            sys.exit(f"{path}: its scene is refused by this version of jellywarp: {err}")
         if scene.bell is None:
             sys.exit(f"{path}: not a bell run")
         per_cycle = np.asarray(f.attrs["distance_per_cycle"], float)
