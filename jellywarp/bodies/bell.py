@@ -228,7 +228,7 @@ class Bells:
         """With method.wall_gradient = closed, the wall's share of eq. 4 in u**."""
         if batch.scene.method.wall_gradient != "closed":
             return []
-        m, s, w = batch.model, batch.state, batch.work
+        m, w = batch.model, batch.work
         return [batch.kernel(KC.wall_gradient, (batch.B, self.mw),
                              [self.wall, w.p_next, self.stroke, self.params, m.x,
                               batch.counters, w.u_proj])]
@@ -242,7 +242,7 @@ class Bells:
 
     def rest_positions(self, batch) -> list:
         """method.remap = mls2_increment: the samples at rest, before the body moves."""
-        m, B, N, G, s, w = batch.model, batch.B, batch.N, batch.G, batch.state, batch.work
+        m, B, N, G, w = batch.model, batch.B, batch.N, batch.G, batch.work
         return [batch.kernel(KM.rest_positions, (B, w.samples),
                              [m.x, self.active, self.stroke, self.body, N + G, self.params,
                               batch.counters, w.x_rest])]

@@ -68,7 +68,7 @@ def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke,
     right side is built from), in difference form so a constant pressure pushes nothing: the
     truncated support of a cut node closed by the wall's pressure. With it the projection
     I - dt/rho G L^-1 D has no eigenvalue above one beside the wall; with the cut gradient
-    alone it has (up to 1.032, modes within 2 h of the contour)."""
+    alone it has (1.03 beside a cylinder of 10 spacings, modes within 2 h of the contour)."""
     step = progress.step
     status = progress.status
     dt = progress.dt

@@ -233,7 +233,8 @@ def remap_increment(u_rest: wp.array2d(dtype=wp.vec2d), fit_rest: wp.array2d(dty
     the field is quadratic both fits are exact and this is the plain remap. A node the body
     covers or uncovers in the step keeps the plain fit. Beside a cut body it is stable only with
     method.wall_gradient = closed (the cut gradient's projection amplifies modes by the wall,
-    which the plain fit's smoothing damps)."""
+    which the plain fit's smoothing damps), and it leaves the no-slip to the viscous pairs
+    (method.wall_viscosity = pairs): the plain fit's pull toward the wall samples was it."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return

@@ -185,8 +185,8 @@ def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment and
     method.projection = reflect can hold: a rigid body the grid does not follow, free only when
     neutrally buoyant and without gravity; the increment remap beside a cut body only with the
-    closed wall gradient and the viscous pairs; the reflection with cut bodies, an implicit drive and no weight to
-    reflect."""
+    closed wall gradient and the viscous pairs; the reflection with cut bodies, an implicit
+    drive and no weight to reflect."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
