@@ -195,8 +195,8 @@ class Bells:
         and given to the water's u* too with method.wall_viscosity = "pairs"."""
         s, w = batch.state, batch.work
         return [batch.kernel(KC.wall_viscous, (batch.B, batch.N),
-                             [batch.grid, self.presence, s.u, self.body, self.params,
-                              batch.counters, w.u_star, w.acc])]
+                             [batch.grid, self.presence, s.u, self.body, self.stroke,
+                              self.params, batch.counters, w.u_star, w.acc])]
 
     def pressure_sources(self, batch) -> list:
         """The wall flux into eq. 9's right sides: P_a's (the deformation) and P_b's (a unit

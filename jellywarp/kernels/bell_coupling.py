@@ -164,14 +164,30 @@ def reaction_force(grid: Grid, presence: Presence, p_a: wp.array2d(dtype=wp.floa
     wp.atomic_add(acc, b, ACC_FORCE_B, f * p_b[b, i])
 
 
+@wp.func
+def wall_velocity_near(stroke: Stroke, body: Body, b: int, row: int, p: wp.vec2d) -> wp.vec2d:
+    """The wall's velocity [m/s] at its element nearest to p [m]: the element's deformation
+    velocity (as the wall samples carry it) plus the body's V e_y."""
+    place = place_of(body, b)
+    best = wp.float64(1.0e30)
+    v = wp.vec2d(ZERO, ZERO)
+    for e in range(stroke.wall_count[b, row]):
+        d = wp.length(stroke.wall_x[b, row, e] + place - p)
+        if d < best:
+            best = d
+            v = stroke.wall_v[b, row, e]
+    return v + wp.vec2d(ZERO, body.v[b])
+
+
 @wp.kernel(module=BODY_MODULE)
 def wall_viscous(grid: Grid, presence: Presence, u: wp.array2d(dtype=wp.vec2d), body: Body,
-                 params: BodyParams, progress: Progress, u_star: wp.array2d(dtype=wp.vec2d),
-                 acc: wp.array2d(dtype=wp.float64)):
-    """The viscous term of eq. 5 between the water and the body [N/m]: water node i's pairs to
-    the nodes under the body (cut from every operator; they move with the body, at V_n e_y),
-    nu 2d/(lambda_i n0_i) sum_j (V_n e_y - u_i) w_ij, each water-body pair counted once, from
-    its water end. Times rho A (A the cell area) it is the momentum per unit time the wall's
+                 stroke: Stroke, params: BodyParams, progress: Progress,
+                 u_star: wp.array2d(dtype=wp.vec2d), acc: wp.array2d(dtype=wp.float64)):
+    """The viscous term of eq. 5 between the water and the body [N/m]: water node i's pairs the
+    body cuts (to the nodes under it, and across a membrane to the water beyond), each taking
+    the wall's velocity W at its element nearest the pair's midpoint (wall_velocity_near; V_n
+    e_y for a rigid body), nu 2d/(lambda_i n0_i) sum_j (W - u_i) w_ij, each pair counted from
+    its water end(s). Times rho A (A the cell area) it is the momentum per unit time the wall's
     viscous stress gives the water; the body gets the opposite (ACC_VISCOUS_X, _Y), so water
     and body conserve it. With ``viscous_pairs`` = 1 the water's u* gets it too (eq. 5 with
     these pairs kept, as the box's no-slip walls keep their mirror ghosts); else it is only
@@ -189,14 +205,14 @@ def wall_viscous(grid: Grid, presence: Presence, u: wp.array2d(dtype=wp.vec2d), 
     if active[b, i] == 0 or presence.distance[b, i] > params.reach:
         return
     n = active.shape[1]
-    wall_v = wp.vec2d(ZERO, body.v[b])
+    row = stroke_row(stroke, progress.step, b, 0)
     s = wp.vec2d(ZERO, ZERO)
     for k in range(count[i]):
         if cut[b, i, k] == wp.uint8(1):
             j = nbr[i, k]
             if j < n:
-                if active[b, j] == 0:
-                    s += (wall_v - u[b, i]) * weight(wp.length(x[j] - x[i]), re[i])
+                wall_v = wall_velocity_near(stroke, body, b, row, (x[i] + x[j]) * HALF)
+                s += (wall_v - u[b, i]) * weight(wp.length(x[j] - x[i]), re[i])
     lap = s * (TWO * DIM / (grid.lam[i] * grid.n0[i]))
     if params.viscous_pairs == 1:
         u_star[b, i] = u_star[b, i] + lap * (params.nu * progress.dt[b])

@@ -114,10 +114,6 @@ def check_bell(scene: Scene) -> None:
     """The bell can exist, its control points pair up, and it fits the box with room to move."""
     b = scene.bell
     check_coupling(scene)
-    if scene.method.wall_viscosity == "pairs":
-        raise SceneError("method.wall_viscosity = \"pairs\" holds rigid bodies only: the pairs "
-                         "take the wall at the body's velocity and miss the pairs across a bell's "
-                         "membrane, so a [bell] keeps method.wall_viscosity = \"remap\"")
     if scene.method.coupling == "penalization":
         raise SceneError("method.coupling = \"penalization\" holds rigid bodies only, and the "
                          "[bell] deforms: use method.coupling = \"cut\"")
@@ -206,8 +202,7 @@ def check_coupling(scene: Scene) -> None:
                          "projection amplifies modes by the wall, which only the plain fit's "
                          "smoothing damps) and method.wall_viscosity = \"pairs\" (particles "
                          "at rest keep their velocity, so only the viscous pairs hold the "
-                         "no-slip; a [bell] has none yet): docs/validation.md, \"The "
-                         "projection beside the wall\"")
+                         "no-slip): docs/validation.md, \"The projection beside the wall\"")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:
