@@ -89,8 +89,9 @@ class Method:
                                "paper's: the water feels it through the remap's wall samples "
                                "only; the viscous force of eq. 5's water-body pairs is measured "
                                "and recorded, acting on neither) or pairs (those pairs kept in "
-                               "eq. 5: the water's u* gets their viscous term and the body the "
-                               "opposite force)", choices=("remap", "pairs"))
+                               "eq. 5, each at the velocity of the wall element nearest it: the "
+                               "water's u* gets their viscous term and the body the opposite "
+                               "force)", choices=("remap", "pairs"))
     projection: str = _key("project", "what eq. 8 leaves the particles to carry: project (u**, "
                            "the paper's) or reflect (at every odd step 2 u** - u* + dt f_w, the "
                            "pressure's impulse less its hydrostatic part applied twice, a free "
