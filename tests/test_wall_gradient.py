@@ -1,7 +1,8 @@
 """method.wall_gradient = closed (kernels.bell_coupling.wall_gradient) and the increment remap
 beside a cut body: the wall's share of eq. 4 against a NumPy transcription, the projection's
-largest gain beside the wall (above one with the cut gradient, not with the closed one), and
-the coasting cylinder whose answer then no longer depends on the number of steps."""
+largest gain beside the wall (above one with the cut gradient, not with the closed one), the
+coasting cylinder whose answer then no longer depends on the number of steps, the refusals,
+and the viscous pairs that hold the no-slip with it, beside a bell against NumPy."""
 
 from pathlib import Path
 
@@ -167,7 +168,6 @@ def test_bell_viscous_pairs_against_numpy():
                 du[i] += (wall_v[e] - u[i]) * wgt * 4.0 / (lam[i] * n0[i])
     assert moving > 10   # pairs whose wall deforms at over 0.1 mm/s
     force = -m.rho * m.cell_area * m.nu * du.sum(axis=0)
-    plain = w.u_star.numpy()[0, :batch.N].copy()
     for action in batch.phases[[n for n, _ in batch.phases].index("predictor")][1][:2]:
         action()   # ghosts and the water's own predictor
     plain = w.u_star.numpy()[0, :batch.N].copy()
