@@ -76,8 +76,8 @@ def benchmark(args) -> int:
     first = load_scene(args.scene)
     bell = first.bell is not None
     m = first.method
-    method = (f"coupling {m.coupling}, remap {m.remap}, wall viscosity {m.wall_viscosity}"
-              + (f", drive {first.bell.drive}" if bell else ""))
+    method = (f"coupling {m.coupling}, remap {m.remap}, wall viscosity {m.wall_viscosity}, "
+              f"wall gradient {m.wall_gradient}" + (f", drive {first.bell.drive}" if bell else ""))
     phases = Batch.PHASES
     what = ("one whole cycle" if bell else f"{args.steps} steps") + " after 3 warm-up steps"
     solver = [f"solver.name={args.solver}"] if getattr(args, "solver", None) else []
