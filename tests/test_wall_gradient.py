@@ -12,6 +12,7 @@ import pytest
 from jellywarp import stroke as strokes
 from jellywarp.batch import Batch, Creature
 from jellywarp.kernels.layout import ACC_VISCOUS_X, ACC_VISCOUS_Y
+from jellywarp.run import creature_of
 from jellywarp.scene import SceneError, load_scene
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
@@ -139,7 +140,6 @@ def test_bell_viscous_pairs_against_numpy():
     recorded viscous force and the water's u* change (with method.wall_viscosity = pairs) are
     the NumPy transcription's, and they cancel."""
     scene = load_scene(SCENES / "aurelia_small.toml", ["method.wall_viscosity=pairs"])
-    from jellywarp.run import creature_of
     batch = Batch(scene, [creature_of(scene)], "cpu")
     for _ in range(6):
         batch.step()
@@ -154,7 +154,8 @@ def test_bell_viscous_pairs_against_numpy():
     row = step % table.rows
     place = body.body.origin.numpy()[0] + np.array([0.0, float(body.body.y.numpy()[0])])
     walls = table.wall_x[row, :table.wall_count[row]] + place
-    wall_v = table.wall_v[row, :table.wall_count[row]] + np.array([0.0, float(body.body.v.numpy()[0])])
+    v = float(body.body.v.numpy()[0])
+    wall_v = table.wall_v[row, :table.wall_count[row]] + np.array([0.0, v])
     du = np.zeros((batch.N, 2))
     moving = 0
     for i in np.flatnonzero((act == 1) & (dist <= body.reach)):
