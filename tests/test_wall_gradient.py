@@ -131,6 +131,9 @@ def test_increment_beside_a_cut_body_needs_the_closed_wall_and_the_pairs():
             with pytest.raises(SceneError, match=words):
                 load_scene(scene, sets)
         load_scene(scene, list(CLOSED))
+    with pytest.raises(SceneError, match="bell.drive"):
+        load_scene(SCENES / "aurelia_small.toml", ["method.wall_viscosity=pairs",
+                                                   "bell.drive=paper"])
 
 
 def test_bell_viscous_pairs_against_numpy():

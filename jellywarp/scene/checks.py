@@ -117,6 +117,11 @@ def check_bell(scene: Scene) -> None:
     if scene.method.coupling == "penalization":
         raise SceneError("method.coupling = \"penalization\" holds rigid bodies only, and the "
                          "[bell] deforms: use method.coupling = \"cut\"")
+    if scene.method.wall_viscosity == "pairs" and b.drive == "paper":
+        raise SceneError("method.wall_viscosity = \"pairs\" with bell.drive = \"paper\": the "
+                         "eqs. 10-12 force drives the bell with its own viscous term, so the "
+                         "pairs' force would act on the water alone; use bell.drive = "
+                         "\"implicit\"")
     if b.kinematics == "file":
         check_replay(scene)
         return
