@@ -14,6 +14,7 @@ from jellywarp.errors import SceneError
 from jellywarp.kernels import bell as KB
 from jellywarp.kernels import bell_coupling as KC
 from jellywarp.kernels import bell_move as KM
+from jellywarp.kernels import wall_viscosity as KV
 from jellywarp.kernels import fluid as K
 from jellywarp.kernels.layout import NUM_BODY_FIELDS
 from jellywarp.kernels.structs import Presence
@@ -105,7 +106,8 @@ class Bells:
         p.h, p.rho, p.cell_area = m.h, m.rho, m.cell_area
         p.reach, p.margin, p.cutoff = self.reach, self.margin, self.cutoff
         p.sample_offset = 1e-6 * m.h
-        p.viscous_pairs, p.nu = int(method.wall_viscosity == "pairs"), float(m.nu)
+        p.viscous_pairs = ("remap", "pairs", "extrapolated").index(method.wall_viscosity)
+        p.nu = float(m.nu)
         p.hydrostatic = m.hydrostatic
         p.reflecting = int(method.projection == "reflect" and self.body_is_free(batch))
         self.presence = self._presence(self.active, self.distance, self.contour)
@@ -192,9 +194,10 @@ class Bells:
 
     def predictor(self, batch) -> list:
         """The viscous term of eq. 5's water-body pairs: measured as the body's viscous force,
-        and given to the water's u* too with method.wall_viscosity = "pairs"."""
+        and given to the water's u* too with method.wall_viscosity = "pairs" or
+        "extrapolated"."""
         s, w = batch.state, batch.work
-        return [batch.kernel(KC.wall_viscous, (batch.B, batch.N),
+        return [batch.kernel(KV.wall_viscous, (batch.B, batch.N),
                              [batch.grid, self.presence, s.u, self.body, self.stroke,
                               self.params, batch.counters, w.u_star, w.acc])]
 

@@ -11,6 +11,7 @@ outside this package (docs/design.md, "The house").
     sparse.py      the solvers' residual r = b - A x and its norms
     bell.py        a body's structs and its placement (nodes, cut pairs, wall stencils)
     bell_coupling.py   the implicit coupling and the eqs. 10-12 force
+    wall_viscosity.py  the no-slip wall's viscous stress (eq. 5's pairs the body cuts)
     bell_move.py   the particles against the moved body, the body's record
     render.py      the ray tracer
 """

@@ -97,7 +97,8 @@ class BodyParams:
     margin: wp.float64         # nodes closer than this to it are inactive [m]
     cutoff: wp.float64         # node distances are exact within it [m]
     sample_offset: wp.float64  # how far off its edge a wall sample sits [m]
-    viscous_pairs: int         # 1: eq. 5's water-body pairs act on the water and the body
+    viscous_pairs: int         # eq. 5's water-body pairs: 0 measured, 1 acting, 2 the wall at its
+                               # own distance (kernels.wall_viscosity)
     nu: wp.float64             # kinematic viscosity [m^2/s]
     hydrostatic: wp.vec2d      # f_w, the body force the hydrostatic pressure balances [m/s^2]
     reflecting: int            # 1: free bodies carry 2 V** - V_n at odd steps (the reflection)

@@ -1,15 +1,16 @@
 """Warp kernels of the implicit coupling of a body with the water (paper sec. 4): the wall
 flux into eq. 9's right sides, the wall pressure force of P_a and P_b (or the water's
 reaction), the body's implicit velocity, and the paper's explicit eqs. 10-12 force with the
-body's move under it. Conventions: kernels/bell.py."""
+body's move under it (the wall's viscous stress: kernels/wall_viscosity.py). Conventions:
+kernels/bell.py."""
 
 import warp as wp
 
 from .bell import Body, BodyParams, Stroke, Wall, place_of, stroke_row
 from .fluid import flag
 from .layout import (ACC_FORCE_A, ACC_FORCE_B, ACC_PAPER_PRESSURE, ACC_PAPER_VISCOUS,
-                     ACC_PRESSURE_X, ACC_VISCOUS_X, ACC_VISCOUS_Y, BODY_MODULE, DIM,
-                     FAULT_ADDED_MASS, HALF, ONE, RUNNING, TWO, ZERO, reflects_at)
+                     ACC_PRESSURE_X, ACC_VISCOUS_Y, BODY_MODULE, FAULT_ADDED_MASS, HALF, ONE,
+                     RUNNING, TWO, ZERO, reflects_at)
 from .operators import cut_hydrostatic_gradient, weight
 from .structs import Grid, Presence, Progress
 
@@ -164,63 +165,6 @@ def reaction_force(grid: Grid, presence: Presence, p_a: wp.array2d(dtype=wp.floa
     wp.atomic_add(acc, b, ACC_FORCE_B, f * p_b[b, i])
 
 
-@wp.func
-def wall_velocity_near(stroke: Stroke, body: Body, b: int, row: int, p: wp.vec2d) -> wp.vec2d:
-    """The wall's velocity [m/s] at its element nearest to p [m]: the element's deformation
-    velocity (as the wall samples carry it) plus the body's V e_y."""
-    place = place_of(body, b)
-    best = wp.float64(1.0e30)
-    v = wp.vec2d(ZERO, ZERO)
-    for e in range(stroke.wall_count[b, row]):
-        d = wp.length(stroke.wall_x[b, row, e] + place - p)
-        if d < best:
-            best = d
-            v = stroke.wall_v[b, row, e]
-    return v + wp.vec2d(ZERO, body.v[b])
-
-
-@wp.kernel(module=BODY_MODULE)
-def wall_viscous(grid: Grid, presence: Presence, u: wp.array2d(dtype=wp.vec2d), body: Body,
-                 stroke: Stroke, params: BodyParams, progress: Progress,
-                 u_star: wp.array2d(dtype=wp.vec2d), acc: wp.array2d(dtype=wp.float64)):
-    """The viscous term of eq. 5 between the water and the body [N/m]: water node i's pairs the
-    body cuts (to the nodes under it, and across a membrane to the water beyond), each taking
-    the wall's velocity W at its element nearest the pair's midpoint (wall_velocity_near; V_n
-    e_y for a rigid body), nu 2d/(lambda_i n0_i) sum_j (W - u_i) w_ij, each pair counted from
-    its water end(s). Times rho A (A the cell area) it is the momentum per unit time the wall's
-    viscous stress gives the water; the body gets the opposite (ACC_VISCOUS_X, _Y), so water
-    and body conserve it. With ``viscous_pairs`` = 1 the water's u* gets it too (eq. 5 with
-    these pairs kept, as the box's no-slip walls keep their mirror ghosts); else it is only
-    measured (the wall's no-slip reaches the water through the remap's wall samples alone)."""
-    x = grid.x
-    re = grid.re
-    nbr = grid.nbr
-    count = grid.count
-    cut = presence.cut
-    active = presence.active
-    status = progress.status
-    b, i = wp.tid()
-    if status[b] != RUNNING:
-        return
-    if active[b, i] == 0 or presence.distance[b, i] > params.reach:
-        return
-    n = active.shape[1]
-    row = stroke_row(stroke, progress.step, b, 0)
-    s = wp.vec2d(ZERO, ZERO)
-    for k in range(count[i]):
-        if cut[b, i, k] == wp.uint8(1):
-            j = nbr[i, k]
-            if j < n:
-                wall_v = wall_velocity_near(stroke, body, b, row, (x[i] + x[j]) * HALF)
-                s += (wall_v - u[b, i]) * weight(wp.length(x[j] - x[i]), re[i])
-    lap = s * (TWO * DIM / (grid.lam[i] * grid.n0[i]))
-    if params.viscous_pairs == 1:
-        u_star[b, i] = u_star[b, i] + lap * (params.nu * progress.dt[b])
-    f = lap * (-params.nu * params.rho * params.cell_area)
-    wp.atomic_add(acc, b, ACC_VISCOUS_X, f[0])
-    wp.atomic_add(acc, b, ACC_VISCOUS_Y, f[1])
-
-
 @wp.kernel(module=BODY_MODULE)
 def wall_pressure_x(wall: Wall, stroke: Stroke, step: wp.array(dtype=wp.int32), body: Body,
                     status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
@@ -255,7 +199,7 @@ def implicit_body_velocity(acc: wp.array2d(dtype=wp.float64), body: Body, params
     m = body.mass[b]
     h = dt[b]
     f_a = acc[b, ACC_FORCE_A]
-    if params.viscous_pairs == 1:
+    if params.viscous_pairs >= 1:
         f_a = f_a + acc[b, ACC_VISCOUS_Y]
     f_b = acc[b, ACC_FORCE_B]
     added = -h * f_b
@@ -266,7 +210,7 @@ def implicit_body_velocity(acc: wp.array2d(dtype=wp.float64), body: Body, params
     body.added_mass[b] = added
     body.v_implicit[b] = v_new
     body.force_wall[b] = m * (v_new - v_old) / h
-    if params.viscous_pairs == 1:
+    if params.viscous_pairs >= 1:
         body.force_wall[b] = body.force_wall[b] - acc[b, ACC_VISCOUS_Y]
     if body.paper_drive[b] == 1:
         body.v_pressure[b] = v_old

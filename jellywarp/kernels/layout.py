@@ -99,7 +99,7 @@ BODY_RECORD = (
      "velocity the pressure is taken at)"),
     ("force_viscous", "N/m", "the viscous force of eq. 5's water-body pairs along y (what the "
      "no-slip wall's viscous stress gives the body; it drives the body only with "
-     "method.wall_viscosity = \"pairs\")"),
+     "method.wall_viscosity = \"pairs\" or \"extrapolated\")"),
     ("force_viscous_x", "N/m", "the same along x"),
     ("force_total", "N/m", "the water's force on the body along y: force_wall + force_viscous"),
 )

@@ -30,9 +30,10 @@ def rigid_body_velocity(acc: wp.array2d(dtype=wp.float64), body: Body, motion: M
     Prescribed: V = the table's row for the step (the last row past its end). Free: the bell's
     implicit drive (sec. 4, implicit_body_velocity) with the weight m g added:
     V = (m V_n / dt + F_a + F_v + m g) / (m / dt - F_b), m = density ratio x rho x area, F_v
-    the viscous pairs' force when they act (method.wall_viscosity = "pairs"); the water's
-    pressure carries the buoyancy itself. Either way the added mass -dt F_b must be positive and
-    force_wall is the pressure force F_a + V F_b [N/m] at that V."""
+    the viscous pairs' force when they act (method.wall_viscosity = "pairs" or
+    "extrapolated"); the water's pressure carries the buoyancy itself. Either way the added
+    mass -dt F_b must be positive and force_wall is the pressure force F_a + V F_b [N/m] at
+    that V."""
     b = wp.tid()
     status = progress.status
     if status[b] != RUNNING:
@@ -49,7 +50,7 @@ def rigid_body_velocity(acc: wp.array2d(dtype=wp.float64), body: Body, motion: M
         v_new = motion.velocity[b, wp.min(progress.step[b], last)]
     else:
         drive = f_a + m * motion.gravity[b]
-        if params.viscous_pairs == 1:
+        if params.viscous_pairs >= 1:
             drive = drive + acc[b, ACC_VISCOUS_Y]
         v_new = (m * body.v[b] / h + drive) / (m / h - f_b)
     body.added_mass[b] = added

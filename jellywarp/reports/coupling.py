@@ -48,6 +48,20 @@ STUDY = {
     "oscillating_pairs": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
     "towed_re20_pairs": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "towed_re40_pairs": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
+    "coasting_closed_extrapolated": ((0.1, 0.025, 0.00625), (0.1, 0.05),
+                                     "V(2 s) / V1 within 2% whatever dt"),
+    "momentum_cylinder_closed_extrapolated": ((50, 100), (25,),
+                                              "drift <= 1% of the peak momentum"),
+    "oscillating_closed_extrapolated": ((8, 12, 16), (4,),
+                                        "C_d and C_i within 3% on the two finest grids"),
+    "towed_re20_closed_extrapolated": ((8, 12, 16), (4,),
+                                       "C_d within 3% on the two finest grids"),
+    "towed_re40_closed_extrapolated": ((8, 12, 16), (4,),
+                                       "C_d within 3% on the two finest grids"),
+    "oscillating_extrapolated": ((8, 12, 16), (4,),
+                                 "C_d and C_i within 3% on the two finest grids"),
+    "towed_re20_extrapolated": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
+    "towed_re40_extrapolated": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
 }
 
 
@@ -84,11 +98,15 @@ def verdict(case: str, rows: list) -> bool:
 # suffix that matches)
 VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_increment",
                               "method.wall_viscosity=pairs"],
+            "_closed_extrapolated": ["method.wall_gradient=closed",
+                                     "method.remap=mls2_increment",
+                                     "method.wall_viscosity=extrapolated"],
             "_penalized_increment": ["method.coupling=penalization",
                                      "method.remap=mls2_increment"],
             "_penalized": ["method.coupling=penalization"],
             "_linear": ["method.wall_interpolation=linear"],
-            "_pairs": ["method.wall_viscosity=pairs"]}
+            "_pairs": ["method.wall_viscosity=pairs"],
+            "_extrapolated": ["method.wall_viscosity=extrapolated"]}
 
 
 def run_case(case: str, grid, device: str) -> dict:

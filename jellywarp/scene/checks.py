@@ -117,11 +117,11 @@ def check_bell(scene: Scene) -> None:
     if scene.method.coupling == "penalization":
         raise SceneError("method.coupling = \"penalization\" holds rigid bodies only, and the "
                          "[bell] deforms: use method.coupling = \"cut\"")
-    if scene.method.wall_viscosity == "pairs" and b.drive == "paper":
-        raise SceneError("method.wall_viscosity = \"pairs\" with bell.drive = \"paper\": the "
-                         "eqs. 10-12 force drives the bell with its own viscous term, so the "
-                         "pairs' force would act on the water alone; use bell.drive = "
-                         "\"implicit\"")
+    if scene.method.wall_viscosity != "remap" and b.drive == "paper":
+        raise SceneError(f"method.wall_viscosity = \"{scene.method.wall_viscosity}\" with "
+                         "bell.drive = \"paper\": the eqs. 10-12 force drives the bell with "
+                         "its own viscous term, so the pairs' force would act on the water "
+                         "alone; use bell.drive = \"implicit\"")
     if b.kinematics == "file":
         check_replay(scene)
         return
@@ -201,13 +201,14 @@ def check_coupling(scene: Scene) -> None:
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
     if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
-            and (m.wall_gradient != "closed" or m.wall_viscosity != "pairs")):
+            and (m.wall_gradient != "closed" or m.wall_viscosity == "remap")):
         raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
                          "method.wall_gradient = \"closed\" (with the cut gradient the "
                          "projection amplifies modes by the wall, which only the plain fit's "
-                         "smoothing damps) and method.wall_viscosity = \"pairs\" (particles "
-                         "at rest keep their velocity, so only the viscous pairs hold the "
-                         "no-slip): docs/validation.md, \"The projection beside the wall\"")
+                         "smoothing damps) and method.wall_viscosity = \"pairs\" or "
+                         "\"extrapolated\" (particles at rest keep their velocity, so only "
+                         "the viscous pairs hold the no-slip): docs/validation.md, \"The "
+                         "projection beside the wall\"")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:

@@ -54,7 +54,8 @@ class Method:
     remap: str = _key("mls2", "Eulerian remap: mls2 (quadratic moving least squares), "
                       "mls2_increment (its change by the move added to what the particles carry: "
                       "particles at rest remap to themselves; beside a cut body only with "
-                      "method.wall_gradient = closed and method.wall_viscosity = pairs) or "
+                      "method.wall_gradient = closed and method.wall_viscosity = pairs or "
+                      "extrapolated) or "
                       "shepard (the paper's)",
                       choices=("mls2", "mls2_increment", "shepard"))
     laplacian_lambda: str = _key("lattice", "lambda of eq. 5: lattice (sum w r^2 / sum w) or "
@@ -91,7 +92,11 @@ class Method:
                                "and recorded, acting on neither) or pairs (those pairs kept in "
                                "eq. 5, each at the velocity of the wall element nearest it: the "
                                "water's u* gets their viscous term and the body the opposite "
-                               "force)", choices=("remap", "pairs"))
+                               "force) or extrapolated (the same pairs with the wall at its own "
+                               "distance: node j's value extrapolated along the pair through "
+                               "the wall's velocity where the pair meets the wall, exact for "
+                               "velocities linear near it, implicit in the node)",
+                               choices=("remap", "pairs", "extrapolated"))
     projection: str = _key("project", "what eq. 8 leaves the particles to carry: project (u**, "
                            "the paper's) or reflect (at every odd step 2 u** - u* + dt f_w, the "
                            "pressure's impulse less its hydrostatic part applied twice, a free "
