@@ -1,8 +1,8 @@
 """method.wall_gradient = closed (kernels.bell_coupling.wall_gradient) and the increment remap
 beside a cut body: the wall's share of eq. 4 against a NumPy transcription, the projection's
 largest gain beside the wall (above one with the cut gradient, not with the closed one), the
-coasting cylinder whose answer then no longer depends on the number of steps, the refusals,
-and the viscous pairs that hold the no-slip with it, beside a bell against NumPy."""
+coasting cylinder whose answer then no longer depends on the number of steps, and the
+refusals (the viscous pairs that hold the no-slip with it: tests/test_wall_viscosity.py)."""
 
 from pathlib import Path
 
@@ -11,8 +11,6 @@ import pytest
 
 from jellywarp import stroke as strokes
 from jellywarp.batch import Batch, Creature
-from jellywarp.kernels.layout import ACC_VISCOUS_X, ACC_VISCOUS_Y
-from jellywarp.run import creature_of
 from jellywarp.scene import SceneError, load_scene
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
@@ -134,54 +132,3 @@ def test_increment_beside_a_cut_body_needs_the_closed_wall_and_the_pairs():
     with pytest.raises(SceneError, match="bell.drive"):
         load_scene(SCENES / "aurelia_small.toml", ["method.wall_viscosity=pairs",
                                                    "bell.drive=paper"])
-
-
-def test_bell_viscous_pairs_against_numpy():
-    """eq. 5's water-bell pairs after 6 steps of aurelia_small: every pair the bell cuts (to
-    the nodes under it, and across its membrane where it is thinner than a pair) takes the
-    velocity of the wall element nearest its midpoint, its deformation's included; the
-    recorded viscous force and the water's u* change (with method.wall_viscosity = pairs) are
-    the NumPy transcription's, and they cancel."""
-    scene = load_scene(SCENES / "aurelia_small.toml", ["method.wall_viscosity=pairs"])
-    batch = Batch(scene, [creature_of(scene)], "cpu")
-    for _ in range(6):
-        batch.step()
-    batch.advance_to("placement")
-    m, body, w = batch.model, batch.bodies, batch.work
-    x, nbr, count = m.x.numpy(), m.nbr.numpy(), m.count.numpy()
-    re, lam, n0 = m.re.numpy(), m.lam.numpy(), m.n0.numpy()
-    act, cut = body.active.numpy()[0], body.cut.numpy()[0]
-    dist = body.distance.numpy()[0]
-    u = batch.state.u.numpy()[0]
-    table, step = body.tables[0], int(batch.state.step_count.numpy()[0])
-    row = step % table.rows
-    place = body.body.origin.numpy()[0] + np.array([0.0, float(body.body.y.numpy()[0])])
-    walls = table.wall_x[row, :table.wall_count[row]] + place
-    v = float(body.body.v.numpy()[0])
-    wall_v = table.wall_v[row, :table.wall_count[row]] + np.array([0.0, v])
-    du = np.zeros((batch.N, 2))
-    moving = 0
-    for i in np.flatnonzero((act == 1) & (dist <= body.reach)):
-        for k in range(count[i]):
-            j = nbr[i, k]
-            if cut[i, k] and j < batch.N:
-                e = np.argmin(np.linalg.norm(walls - 0.5 * (x[i] + x[j]), axis=1))
-                moving += np.abs(table.wall_v[row, e]).max() > 1e-4
-                s = 2.0 * np.linalg.norm(x[j] - x[i]) / re[i]
-                wgt = 2 - s * s if s < 1 else ((s - 2) ** 2 if s < 2 else 0.0)
-                du[i] += (wall_v[e] - u[i]) * wgt * 4.0 / (lam[i] * n0[i])
-    assert moving > 10   # pairs whose wall deforms at over 0.1 mm/s
-    force = -m.rho * m.cell_area * m.nu * du.sum(axis=0)
-    for action in batch.phases[[n for n, _ in batch.phases].index("predictor")][1][:2]:
-        action()   # ghosts and the water's own predictor
-    plain = w.u_star.numpy()[0, :batch.N].copy()
-    for action in body.predictor(batch):
-        action()
-    acc = w.acc.numpy()[0]
-    got = np.array([acc[ACC_VISCOUS_X], acc[ACC_VISCOUS_Y]])
-    assert np.allclose(got, force, rtol=1e-9, atol=1e-12 * np.abs(force).max())
-    change = w.u_star.numpy()[0, :batch.N] - plain
-    dt = float(w.dt.numpy()[0])
-    assert np.allclose(change, du * m.nu * dt, rtol=1e-9, atol=1e-18)
-    water = m.rho * m.cell_area * change.sum(axis=0) / dt
-    assert np.allclose(water + got, 0.0, atol=1e-10 * np.abs(got).max())
