@@ -156,3 +156,12 @@ def test_bell_viscous_pairs_against_numpy(mode):
     assert np.allclose(change, du, rtol=1e-7, atol=1e-18)
     water = m.rho * m.cell_area * change.sum(axis=0) / dt
     assert np.allclose(water + got, 0.0, atol=1e-10 * np.abs(got).max())
+
+
+if __name__ == "__main__":   # the table of docs/validation.md: python tests/test_wall_viscosity.py
+    import sys
+    print("mode           per D   first layer max|error|   force / wall flux")
+    for wall_mode in ("pairs", "extrapolated"):
+        for nodes in map(int, sys.argv[1:] or (40, 80, 160)):
+            err, ratio = _manufactured(nodes, wall_mode)
+            print(f"{wall_mode:<13} {2 * R / (0.2 / nodes):6.0f} {err:24.2f} {ratio:19.4f}")

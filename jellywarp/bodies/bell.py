@@ -14,8 +14,8 @@ from jellywarp.errors import SceneError
 from jellywarp.kernels import bell as KB
 from jellywarp.kernels import bell_coupling as KC
 from jellywarp.kernels import bell_move as KM
-from jellywarp.kernels import wall_viscosity as KV
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import wall_viscosity as KV
 from jellywarp.kernels.layout import NUM_BODY_FIELDS
 from jellywarp.kernels.structs import Presence
 

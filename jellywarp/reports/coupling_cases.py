@@ -152,13 +152,13 @@ TOWED = {20: "cylinder_towed_re20", 40: "cylinder_towed_re40"}
 
 
 def _body_run(scenes, name: str, per_diameter: int, device: str, sets=()) -> tuple:
-    """scenes/validation/NAME.toml at ``per_diameter`` nodes per body diameter: (scene, the
-    step records by field name, seconds)."""
+    """scenes/validation/NAME.toml with ``sets`` at ``per_diameter`` nodes per body diameter
+    (whatever resolution the sets name): (scene, the step records by field name, seconds)."""
     path = scenes / "validation" / f"{name}.toml"
     base = load_scene(path, list(sets))
     h = base.body.diameter / per_diameter
     n = [round(s / h) for s in base.domain.size]
-    scene = load_scene(path, [f"domain.resolution=[{n[0]},{n[1]}]", *sets])
+    scene = load_scene(path, [*sets, f"domain.resolution=[{n[0]},{n[1]}]"])
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         run_scene(scene, tmp, device=device, progress=False)
@@ -190,17 +190,37 @@ def oscillating(scenes, per_diameter: int, device="cpu", sets=()) -> dict:
                 seconds, unit="C_d (value), C_i in ci", ci=ci, ci_reference=DUTSCH["ci"])
 
 
-def towed(scenes, per_diameter: int, re: int, device="cpu", sets=()) -> dict:
+def towed(scenes, per_diameter: int, re: int, device="cpu", sets=(),
+          widths=(1.0, 4.0 / 3.0)) -> dict:
     """The towed cylinder at Re: C_d = -F / (rho U^2 D / 2) from the mean force over the second
-    half of the run (the grid following the body) against the unbounded value."""
-    scene, s, seconds = _body_run(scenes, TOWED[re], per_diameter, device, sets)
-    b = scene.body
-    half = len(s["time"]) // 2
-    cd = float(-s["force_total"][half:].mean()
-               / (0.5 * scene.fluid.density * b.velocity ** 2 * b.diameter))
+    half of the run (the grid following the body), in boxes of the scene's width times each of
+    ``widths`` (periodic across), extrapolated to an unbounded box by C_d(W) = C_inf + a (D/W)^2
+    from the first two (the blockage of a periodic row; at 12 per D and Re 40 the widths 10, 15
+    and 20 D fit it to 3%); one width: that box's C_d. Against the unbounded value."""
+    path = scenes / "validation" / f"{TOWED[re]}.toml"
+    base = load_scene(path, list(sets))
+    size, position = base.domain.size, base.body.position
+    res = base.domain.resolution
+    cds, seconds = [], 0.0
+    for k in widths:
+        w = size[0] * k
+        box = [f"domain.size=[{w},{size[1]}]", f"body.position=[{w / 2},{position[1]}]",
+               f"domain.resolution=[{round(res[0] * k)},{res[1]}]"]
+        scene, s, sec = _body_run(scenes, TOWED[re], per_diameter, device, [*sets, *box])
+        b = scene.body
+        half = len(s["time"]) // 2
+        cds.append(float(-s["force_total"][half:].mean()
+                         / (0.5 * scene.fluid.density * b.velocity ** 2 * b.diameter)))
+        seconds += sec
+    if len(widths) > 1:
+        q = (np.asarray(widths[:2]) * size[0]) ** 2
+        cd = float((cds[0] * q[0] - cds[1] * q[1]) / (q[0] - q[1]))
+    else:
+        cd = cds[0]
     return _row(f"towed_re{re}", per_diameter, b.diameter / per_diameter, cd, DRAG[re],
-                cd / DRAG[re] - 1, seconds, unit="C_d",
-                box=f"{scene.domain.size[0]:g} x {scene.domain.size[1]:g} m")
+                cd / DRAG[re] - 1, seconds, unit="C_d (unbounded: from the boxes in box_cd)",
+                box_cd=" ".join(f"{w * size[0] / b.diameter:g}D:{c:.4f}"
+                                for w, c in zip(widths, cds)))
 
 
 def archimedes(scenes, per_diameter: int, device="cpu", sets=()) -> dict:
