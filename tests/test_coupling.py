@@ -82,9 +82,8 @@ def test_morison_fit_recovers_its_coefficients():
 
 
 def test_towed_cylinder_at_a_coarse_grid():
-    """cylinder_towed_re20 at 4 nodes per diameter (seconds): C_d is drag-like, within 15% of
-    2.05 (measured 2.186, +6.6%, in the scene's 10 D wide box)."""
-    old_box = ["domain.size=[0.2,0.3]", "domain.resolution=[80,120]", "body.position=[0.1,0.1]",
-               "time.end=3.0"]   # the scene's box and run before they grew to 15 D and 30 D
-    row = C.towed(SCENES, 4, 20, sets=old_box, widths=(1.0,))
-    assert row["reference"] == 2.05 and 0.0 < row["error"] < 0.15
+    """cylinder_towed_re20 at 4 nodes per diameter (seconds), its 15 D box alone: C_d is
+    drag-like, within 15% of 2.05 (measured 1.973, -3.8%; 1.944 in the 20 D box, so 1.906
+    extrapolated to an unbounded one)."""
+    row = C.towed(SCENES, 4, 20, widths=(1.0,))
+    assert row["reference"] == 2.05 and abs(row["error"]) < 0.15
