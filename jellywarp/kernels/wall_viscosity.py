@@ -74,10 +74,10 @@ def wall_viscous(grid: Grid, presence: Presence, u: wp.array2d(dtype=wp.vec2d), 
     - 2: the wall at its own distance: node j's value is extrapolated along the pair through W
       where the pair meets the wall (wall_crossing, at s |x_j - x_i|), u_i + (W - u_i) / s, a
       ghost exact for velocities linear near the wall (Morris, Fox & Zhu 1997; W at node j,
-      as with 1, is off by the gradient times (1 - s) |x_j - x_i|). As 1/s grows with a node near the
-      wall, the pairs are taken implicitly in u_i: u*_i += nu dt c S / (1 + nu dt c sum_j
-      w_ij / s_j), c = 2d/(lambda_i n0_i), S = sum_j (W_j - u_i) w_ij / s_j; the body gets
-      minus the same momentum."""
+      as with 1, is off by the gradient times (1 - s) |x_j - x_i|). As 1/s grows with a node
+      near the wall, the pairs are taken implicitly in u_i: u*_i += nu dt c S / (1 + nu dt c
+      sum_j w_ij / s_j), c = 2d/(lambda_i n0_i), S = sum_j (W_j - u_i) w_ij / s_j; the body
+      gets minus the same momentum."""
     x = grid.x
     re = grid.re
     nbr = grid.nbr

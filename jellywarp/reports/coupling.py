@@ -52,7 +52,7 @@ STUDY = {
                                      "V(2 s) / V1 within 2% whatever dt"),
     "momentum_cylinder_closed_extrapolated": ((50, 100), (25,),
                                               "drift <= 1% of the peak momentum"),
-    "oscillating_closed_extrapolated": ((8, 12, 16), (4,),
+    "oscillating_closed_extrapolated": ((8, 12, 16, 24, 32), (4,),
                                         "C_d and C_i within 3% on the two finest grids"),
     "towed_re20_closed_extrapolated": ((8, 12, 16), (4,),
                                        "C_d within 3% on the two finest grids"),

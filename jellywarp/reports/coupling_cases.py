@@ -195,8 +195,9 @@ def towed(scenes, per_diameter: int, re: int, device="cpu", sets=(),
     """The towed cylinder at Re: C_d = -F / (rho U^2 D / 2) from the mean force over the second
     half of the run (the grid following the body), in boxes of the scene's width times each of
     ``widths`` (periodic across), extrapolated to an unbounded box by C_d(W) = C_inf + a (D/W)^2
-    from the first two (the blockage of a periodic row; at 12 per D and Re 40 the widths 10, 15
-    and 20 D fit it to 3%); one width: that box's C_d. Against the unbounded value."""
+    from the first two (the blockage of a periodic row; at 8 per D and Re 40 boxes of 10 to
+    30 D leave this about 1% uncertain, docs/validation.md); one width: that box's C_d. Against
+    the unbounded value."""
     path = scenes / "validation" / f"{TOWED[re]}.toml"
     base = load_scene(path, list(sets))
     size, position = base.domain.size, base.body.position
@@ -219,8 +220,8 @@ def towed(scenes, per_diameter: int, re: int, device="cpu", sets=(),
         cd = cds[0]
     return _row(f"towed_re{re}", per_diameter, b.diameter / per_diameter, cd, DRAG[re],
                 cd / DRAG[re] - 1, seconds, unit="C_d (unbounded: from the boxes in box_cd)",
-                box_cd=" ".join(f"{w * size[0] / b.diameter:g}D:{c:.4f}"
-                                for w, c in zip(widths, cds)))
+                box_cd=" ".join(f"{k * size[0] / b.diameter:g}D:{c:.4f}"
+                                for k, c in zip(widths, cds)))
 
 
 def archimedes(scenes, per_diameter: int, device="cpu", sets=()) -> dict:
