@@ -206,7 +206,8 @@ def towed(scenes, per_diameter: int, re: int, device="cpu", sets=(),
     for k in widths:
         w = size[0] * k
         box = [f"domain.size=[{w},{size[1]}]", f"body.position=[{w / 2},{position[1]}]",
-               f"domain.resolution=[{round(res[0] * k)},{res[1]}]"]
+               f"domain.resolution=[{round(res[0] * k)},{res[1]}]"]   # square cells until
+        # _body_run sets the grid of per_diameter
         scene, s, sec = _body_run(scenes, TOWED[re], per_diameter, device, [*sets, *box])
         b = scene.body
         half = len(s["time"]) // 2
