@@ -239,8 +239,9 @@ class Batch:
                                         [w.rest_hash.id, w.x_rest_flat, w.u_rest_flat, m.x,
                                          m.remap_radius, now, s.status, w.fit_rest]),
                             self.kernel(KR.remap_increment, (B, N),
-                                        [w.u_rest, w.fit_rest, now, after, s.status,
-                                         w.u_next])])
+                                        [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x,
+                                         m.remap_radius, w.u_rest, w.fit_rest, now, after,
+                                         s.status, w.u_next])])
         factor = [self._factor] if body.values_change else []
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),

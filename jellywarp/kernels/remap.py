@@ -221,22 +221,53 @@ def rest_values(u_proj: wp.array2d(dtype=wp.vec2d), u_star: wp.array2d(dtype=wp.
         u_rest[b, j] = u_moved[b, j]
 
 
+@wp.func
+def sample_range(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
+                 u_moved: wp.array(dtype=wp.vec2d), xi: wp.vec2d, radius: wp.float64,
+                 contour: wp.array(dtype=wp.vec2d), near: bool, b: int) -> wp.mat22d:
+    """The range, component by component, of the velocities of the samples node xi sees
+    (remap_mls2's, those the contour hides left out ``near`` it): rows lo and hi."""
+    lo = wp.vec2d(FAR, FAR)
+    hi = wp.vec2d(-FAR, -FAR)
+    q = wp.hash_grid_query(grid, wp.vec3(wp.float32(xi[0]), wp.float32(xi[1]), 0.0),
+                           wp.float32(radius) * 1.001, b)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if remap_weight(xi, moved[j], radius, contour, near) > ZERO:
+            uj = u_moved[j]
+            lo = wp.vec2d(wp.min(lo[0], uj[0]), wp.min(lo[1], uj[1]))
+            hi = wp.vec2d(wp.max(hi[0], uj[0]), wp.max(hi[1], uj[1]))
+    return wp.mat22d(lo[0], lo[1], hi[0], hi[1])
+
+
 @wp.kernel(module=FLUID_MODULE)
-def remap_increment(u_rest: wp.array2d(dtype=wp.vec2d), fit_rest: wp.array2d(dtype=wp.vec2d),
-                    now: Presence, after: Presence, status: wp.array(dtype=wp.int32),
-                    u_nodes: wp.array2d(dtype=wp.vec2d)):
+def remap_increment(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
+                    u_moved: wp.array(dtype=wp.vec2d), nodes: wp.array(dtype=wp.vec2d),
+                    radius: wp.float64, u_rest: wp.array2d(dtype=wp.vec2d),
+                    fit_rest: wp.array2d(dtype=wp.vec2d), now: Presence, after: Presence,
+                    status: wp.array(dtype=wp.int32), u_nodes: wp.array2d(dtype=wp.vec2d)):
     """method.remap = mls2_increment: u_i = c_i + R(x moved)[c]_i - R(x at rest)[c]_i, c what
     the particles carry (rest_values). The quadratic fit R is not interpolating: applied to
     particles that did not move it still smooths, by the same amount every step whatever dt,
     a numerical viscosity of order h^2/dt where the field is not quadratic (next to a body).
     Only the fit's change by the move is kept, so particles at rest remap to themselves; where
     the field is quadratic both fits are exact and this is the plain remap. A node the body
-    covers or uncovers in the step keeps the plain fit. Beside a cut body it is stable only with
+    covers or uncovers in the step keeps the plain fit. Beside a body the value is limited,
+    component by component, to the range of the moved samples the node sees, as the plain
+    fit is: there the field is not quadratic (a slip layer at the wall) and the increment,
+    unlimited, can overshoot every sample, and the next step's increment builds on it (at
+    water's viscosity a node 0.4 h under aurelia_small's apex gained 15% a step in the remap
+    until the run stopped). Beside a cut body it is stable only with
     method.wall_gradient = closed (the cut gradient's projection amplifies modes by the wall,
     which the plain fit's smoothing damps), and it leaves the no-slip to the viscous pairs
-    (method.wall_viscosity = pairs): the plain fit's pull toward the wall samples was it."""
+    (method.wall_viscosity = pairs or extrapolated): the plain fit's pull toward the wall
+    samples was it. ``grid``, ``moved``, ``u_moved`` and ``radius``: remap_mls2's."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
     if is_active(now.active, b, i) and is_active(after.active, b, i):
-        u_nodes[b, i] = u_rest[b, i] + (u_nodes[b, i] - fit_rest[b, i])
+        value = u_rest[b, i] + (u_nodes[b, i] - fit_rest[b, i])
+        near = near_body(after.distance, b, i, after.near_within)
+        r = sample_range(grid, moved, u_moved, nodes[i], radius, after.contour[b], near, b)
+        u_nodes[b, i] = wp.vec2d(wp.clamp(value[0], r[0, 0], r[1, 0]),
+                                 wp.clamp(value[1], r[0, 1], r[1, 1]))
