@@ -174,3 +174,20 @@ def test_increment_remap_leaves_particles_at_rest_and_quadratics_alone():
     _, increment = _remap_once("mls2_increment", quad, dt=1e-3)
     inner = np.all(np.abs(_nodes(30) - 0.1) < 0.1 - 4 * 0.2 / 30, axis=1)   # not periodic there
     assert np.abs(plain - increment)[inner].max() < 1e-12
+
+
+def test_increment_remap_makes_no_new_extremum():
+    """method.remap = mls2_increment limited: a sheared layer (u_x 0 below, 1 above) carried
+    across its jump by u_y = 0.3 h/dt stays within [0, 1], as the exact transport does; the
+    increment unlimited leaves it (measured -0.073 and 1.044: the quadratic fit rings at the
+    jump, and the next step's increment builds on it). The limit does not freeze the layer: the
+    node half a spacing above the jump takes 0.72, with the limit or without (the fit's
+    smearing of the jump)."""
+    n, dt = 30, 1e-3
+    h = 0.2 / n
+    shear = lambda x: np.stack([(x[:, 1] > 0.1) * 1.0, 0 * x[:, 0] + 0.3 * h / dt], axis=1)
+    u, moved = _remap_once("mls2_increment", shear, n=n, dt=dt)
+    inner = np.all(np.abs(_nodes(n) - 0.1) < 0.1 - 4 * h, axis=1)
+    assert moved[inner, 0].min() >= 0.0 and moved[inner, 0].max() <= 1.0
+    above = inner & (np.abs(_nodes(n)[:, 1] - (0.1 + 0.5 * h)) < 1e-9)
+    assert np.all(moved[above, 0] < 0.8)   # measured 0.724
