@@ -1,29 +1,35 @@
 #!/usr/bin/env bash
 # Issue 18, item 5 on the GPU machine, run in /tmp by session.sh ($OUT collects the results):
-# aurelia_converged at nu = 1e-5 with the reflection, at grids finer than the CPU machine runs,
-# one process each (the kernels on cuda:0, the solve on a CPU core). A second call on the
+# aurelia_converged with the reflection and closed + increment + extrapolated, at nu = 1e-5 and
+# at water's viscosity, at grids finer than the CPU machine runs, one process each (the kernels
+# on $DEVICE, default cuda:0, the solve on a CPU core). A second call on the
 # still-warm machine goes on with each run from its last checkpoint (--resume). Each call stops
 # its runs at LIMIT s and copies each run's run.h5 without its frames (attributes and step
 # records, what tools/swimmer_study.py reads) to $OUT.
 set -o pipefail
 export OPENBLAS_NUM_THREADS=1
 LIMIT=${LIMIT:-480}
+DEVICE=${DEVICE:-cuda:0}
+END=${END:-10}
 closed=(method.wall_gradient=closed method.remap=mls2_increment method.wall_viscosity=extrapolated)
-go() {   # name resolution [more --set values]
-  local name=$1 res=$2; shift 2
-  local sets=(--set fluid.viscosity=1e-5 --set time.end=10 --set output.frame_interval=1
+go() {   # name viscosity resolution [more --set values]
+  local name=$1 nu=$2 res=$3; shift 3
+  local sets=(--set fluid.viscosity=$nu --set time.end=$END --set output.frame_interval=1
               --set method.projection=reflect --set solver.name=umfpack_schur
               --set domain.resolution=$res)
   for s in "$@"; do sets+=(--set "$s"); done
   local resume=()
+  grep -qs "^wrote runs/$name/run.h5" runs/$name.log && return   # finished in an earlier call
   [ -f runs/$name/checkpoint.npz ] && resume=(--resume runs/$name)
-  timeout $LIMIT python3 -m jellywarp run scenes/aurelia_converged.toml --device cuda:0 \
-    "${sets[@]}" --out runs/$name "${resume[@]}" --quiet >> $OUT/$name.log 2>&1 &
+  timeout $LIMIT python3 -m jellywarp run scenes/aurelia_converged.toml --device $DEVICE \
+    "${sets[@]}" --out runs/$name "${resume[@]}" --quiet >> runs/$name.log 2>&1 &
 }
-go x08 [500,550] "${closed[@]}"
-go x067 [600,660] "${closed[@]}"
-go x057 [700,770] "${closed[@]}"
-go d067 [600,660]
+set -f   # the resolutions are not globs
+for run in ${RUNS:-x067:1e-5:[600,660] w067:1e-6:[600,660] x08:1e-5:[500,550] w08:1e-6:[500,550]}; do
+  IFS=: read -r name nu res <<< "$run"
+  go $name $nu $res "${closed[@]}"
+done
+set +f
 wait
 python3 - <<'PY'
 import glob, os, h5py
@@ -36,4 +42,5 @@ for path in sorted(glob.glob("runs/*/run.h5")):
         print(name, "steps", src.attrs.get("steps"), "stopped", src.attrs.get("stopped"),
               "per cycle", list(src.attrs.get("distance_per_cycle", [])))
 PY
+cp runs/*.log $OUT/
 tail -n 2 $OUT/*.log
