@@ -225,6 +225,7 @@ class Batch:
         walls.periodic_x, walls.periodic_y = int(m.grid.periodic[0]), int(m.grid.periodic[1])
         remap = KR.remap_shepard if self.scene.method.remap == "shepard" else KR.remap_mls2
         increment, rest_positions = [], []
+        moved = [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x, m.remap_radius]
         reflecting = int(self.scene.method.projection == "reflect")
         if self.scene.method.remap == "mls2_increment":
             rest_positions = body.rest_positions(self)
@@ -239,9 +240,8 @@ class Batch:
                                         [w.rest_hash.id, w.x_rest_flat, w.u_rest_flat, m.x,
                                          m.remap_radius, now, s.status, w.fit_rest]),
                             self.kernel(KR.remap_increment, (B, N),
-                                        [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x,
-                                         m.remap_radius, w.u_rest, w.fit_rest, now, after,
-                                         s.status, w.u_next])])
+                                        moved + [w.u_rest, w.fit_rest, now, after, s.status,
+                                                 w.u_next])])
         factor = [self._factor] if body.values_change else []
         return [
             ("placement", [self.zero(w.acc)] + body.placement(self)),
@@ -285,9 +285,7 @@ class Batch:
                 self.kernel(K.moved_grid_points, (B, w.samples), [w.x_moved, w.moved_points])]),
             ("remap", [self._hashing(w.moved_hash, w.moved_points_flat)]
              + body.classify_next(self)
-             + [self.kernel(remap, (B, N),
-                            [w.moved_hash.id, w.x_moved_flat, w.u_moved_flat, m.x,
-                             m.remap_radius, after, s.status, w.u_next])]
+             + [self.kernel(remap, (B, N), moved + [after, s.status, w.u_next])]
              + increment + body.after_remap(self)),
             ("diagnostics", self._diagnostics()),
         ]
