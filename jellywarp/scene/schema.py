@@ -52,8 +52,9 @@ class Initial:
 @dataclass(frozen=True)
 class Method:
     remap: str = _key("mls2", "Eulerian remap: mls2 (quadratic moving least squares), "
-                      "mls2_increment (its change by the move added to what the particles carry: "
-                      "particles at rest remap to themselves; beside a cut body only with "
+                      "mls2_increment (its change by the move added to what the particles carry, "
+                      "limited to the range of the moved samples: particles at rest remap to "
+                      "themselves; beside a cut body only with "
                       "method.wall_gradient = closed and method.wall_viscosity = pairs or "
                       "extrapolated) or "
                       "shepard (the paper's)",
