@@ -252,16 +252,16 @@ def remap_increment(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     a numerical viscosity of order h^2/dt where the field is not quadratic (next to a body).
     Only the fit's change by the move is kept, so particles at rest remap to themselves; where
     the field is quadratic both fits are exact and this is the plain remap. A node the body
-    covers or uncovers in the step keeps the plain fit. Beside a body the value is limited,
-    component by component, to the range of the moved samples the node sees, as the plain
-    fit is: there the field is not quadratic (a slip layer at the wall) and the increment,
+    covers or uncovers in the step keeps the plain fit. The value is limited, component by
+    component, to the range of the moved samples the node sees (as the plain fit is beside a
+    body): where the field is not quadratic (a slip layer at a wall, a wake) the increment,
     unlimited, can overshoot every sample, and the next step's increment builds on it (at
     water's viscosity a node 0.4 h under aurelia_small's apex gained 15% a step in the remap
-    until the run stopped). Beside a cut body it is stable only with
-    method.wall_gradient = closed (the cut gradient's projection amplifies modes by the wall,
-    which the plain fit's smoothing damps), and it leaves the no-slip to the viscous pairs
-    (method.wall_viscosity = pairs or extrapolated): the plain fit's pull toward the wall
-    samples was it. ``grid``, ``moved``, ``u_moved`` and ``radius``: remap_mls2's."""
+    until the run stopped; limited beside the body only, the same grew in its wake). Beside a
+    cut body it is stable only with method.wall_gradient = closed (the cut gradient's
+    projection amplifies modes by the wall, which the plain fit's smoothing damps), and it
+    leaves the no-slip to the viscous pairs (method.wall_viscosity = pairs or extrapolated):
+    the plain fit's pull toward the wall samples was it. ``grid``, ``moved``, ``u_moved`` and ``radius``: remap_mls2's."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
