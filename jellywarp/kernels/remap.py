@@ -261,7 +261,8 @@ def remap_increment(grid: wp.uint64, moved: wp.array(dtype=wp.vec2d),
     cut body it is stable only with method.wall_gradient = closed (the cut gradient's
     projection amplifies modes by the wall, which the plain fit's smoothing damps), and it
     leaves the no-slip to the viscous pairs (method.wall_viscosity = pairs or extrapolated):
-    the plain fit's pull toward the wall samples was it. ``grid``, ``moved``, ``u_moved`` and ``radius``: remap_mls2's."""
+    the plain fit's pull toward the wall samples was it. ``grid``, ``moved``, ``u_moved`` and
+    ``radius``: remap_mls2's."""
     b, i = wp.tid()
     if status[b] != RUNNING:
         return
