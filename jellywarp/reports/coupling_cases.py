@@ -205,9 +205,9 @@ def towed(scenes, per_diameter: int, re: int, device="cpu", sets=(),
     cds, seconds = [], 0.0
     for k in widths:
         w = size[0] * k
+        # square cells until _body_run sets the grid of per_diameter
         box = [f"domain.size=[{w},{size[1]}]", f"body.position=[{w / 2},{position[1]}]",
-               f"domain.resolution=[{round(res[0] * k)},{res[1]}]"]   # square cells until
-        # _body_run sets the grid of per_diameter
+               f"domain.resolution=[{round(res[0] * k)},{res[1]}]"]
         scene, s, sec = _body_run(scenes, TOWED[re], per_diameter, device, [*sets, *box])
         b = scene.body
         half = len(s["time"]) // 2
