@@ -4,8 +4,10 @@
 # at water's viscosity, at grids finer than the CPU machine runs, one process each (the kernels
 # on $DEVICE, default cuda:0, the solve on a CPU core). A second call on the
 # still-warm machine goes on with each run from its last checkpoint (--resume). Each call stops
-# its runs at LIMIT s and copies each run's run.h5 without its frames (attributes and step
-# records, what tools/swimmer_study.py reads) to $OUT.
+# its runs at LIMIT s and packs each run's run.h5 without its frames (attributes and step
+# records, what tools/swimmer_study.py reads) and its log into $OUT/converge.tgz.
+# RUNS: name:viscosity:[nx,ny][:key=value,...], e.g.
+#   x2s160:1e-5:[200,220]:bell.steps_per_cycle=160,bell.auto_substeps=false
 set -o pipefail
 export OPENBLAS_NUM_THREADS=1
 LIMIT=${LIMIT:-480}
@@ -26,21 +28,24 @@ go() {   # name viscosity resolution [more --set values]
 }
 set -f   # the resolutions are not globs
 for run in ${RUNS:-x067:1e-5:[600,660] w067:1e-6:[600,660] x08:1e-5:[500,550] w08:1e-6:[500,550]}; do
-  IFS=: read -r name nu res <<< "$run"
-  go $name $nu $res "${closed[@]}"
+  IFS=: read -r name nu res more <<< "$run"     # more: further key=value, comma-separated
+  IFS=, read -r -a extra <<< "$more"
+  go $name $nu $res "${closed[@]}" "${extra[@]}"
 done
 set +f
 wait
+mkdir -p results
 python3 - <<'PY'
-import glob, os, h5py
+import glob, h5py
 for path in sorted(glob.glob("runs/*/run.h5")):
     name = path.split("/")[1]
-    with h5py.File(path, "r") as src, h5py.File(f"{os.environ['OUT']}/{name}.h5", "w") as dst:
+    with h5py.File(path, "r") as src, h5py.File(f"results/{name}.h5", "w") as dst:
         for k, v in src.attrs.items():
             dst.attrs[k] = v
         src.copy("steps", dst)
         print(name, "steps", src.attrs.get("steps"), "stopped", src.attrs.get("stopped"),
               "per cycle", list(src.attrs.get("distance_per_cycle", [])))
 PY
-cp runs/*.log $OUT/
-tail -n 2 $OUT/*.log
+cp runs/*.log results/
+tail -n 2 results/*.log
+tar -czf $OUT/converge.tgz results   # one file: only a few files come back from $OUT
