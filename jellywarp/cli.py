@@ -145,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     coup.add_argument("--quick", action="store_true",
                       help="the coarse grids only (seconds to a minute a case)")
     coup.add_argument("--device", type=_device, default="cpu", help="cpu or cuda:0 (default cpu)")
+    coup.add_argument("--set", dest="overrides", action="append", default=[],
+                      metavar="KEY=VALUE", help="a scene key every case runs with (repeatable, "
+                      "after the case's own), e.g. --set method.inactive_band=0.15")
     coup.add_argument("--out", type=Path, default=Path("runs/coupling"),
                       help="folder (default runs/coupling)")
     evo = _command(rsub, "evolution", "evolutions (evolve.h5) against each other: best fitness "

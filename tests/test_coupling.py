@@ -2,6 +2,8 @@
 method's, the momentum budget's phases against the water's and the body's momentum, and the
 command's table and files."""
 
+import csv
+
 import numpy as np
 import pytest
 
@@ -66,6 +68,25 @@ def test_report_prints_a_table_and_writes_csv_and_png(tmp_path, capsys):
     assert csv[0].startswith("case,per_diameter,h_mm,value,reference,error,order")
     assert len(csv) == 3 and (tmp_path / "coupling.png").stat().st_size > 1000
     assert main(["report", "coupling", "--cases", "nonsense", "--out", str(tmp_path)]) == 2
+
+
+def test_report_set_reaches_every_case(tmp_path, capsys):
+    """--set KEY=VALUE runs the cases with that scene key: the added mass at 25 per D moves
+    with the inactive band, the CSV names the keys, and a key that does not exist is refused
+    with the scene's error (exit 2) before anything is written."""
+    plain = coupling.run_case("added_mass", 25, "cpu")
+    code = main(["report", "coupling", "--quick", "--cases", "added_mass", "--set",
+                 "method.inactive_band=0.6", "--out", str(tmp_path)])
+    assert code == 0 and "every case with method.inactive_band=0.6" in capsys.readouterr().out
+    with open(tmp_path / "coupling.csv", newline="") as f:
+        first = next(csv.DictReader(f))
+    wide = float(first["value"])
+    assert first["sets"] == "method.inactive_band=0.6"
+    assert abs(wide / plain["value"] - 1) > 1e-3, (wide, plain["value"])
+    bad = tmp_path / "bad"
+    assert main(["report", "coupling", "--quick", "--cases", "added_mass", "--set",
+                 "method.no_such_key=1", "--out", str(bad)]) == 2
+    assert not bad.exists()
 
 
 def test_morison_fit_recovers_its_coefficients():

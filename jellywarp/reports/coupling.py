@@ -11,6 +11,7 @@ import numpy as np
 
 from jellywarp.reports import coupling_cases as C
 from jellywarp.reports.common import write_csv
+from jellywarp.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -109,14 +110,15 @@ VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_
             "_extrapolated": ["method.wall_viscosity=extrapolated"]}
 
 
-def run_case(case: str, grid, device: str) -> dict:
+def run_case(case: str, grid, device: str, extra=()) -> dict:
     """One grid of a case: its function in coupling_cases, with the scene keys of the
-    variant its name ends in (VARIANTS)."""
+    variant its name ends in (VARIANTS), then ``extra`` (KEY=VALUE, the command's --set)."""
     base, sets = case, []
     for suffix, keys in VARIANTS.items():
         if case.endswith(suffix):
             base, sets = case.removesuffix(suffix), keys
             break
+    sets = [*sets, *extra]
     if base.startswith("towed_re"):
         return C.towed(SCENES, grid, int(base.removeprefix("towed_re")), device=device,
                        sets=sets)
@@ -130,9 +132,12 @@ def coupling_report(args) -> int:
         print(f"report coupling: unknown case(s) {', '.join(unknown)}; known: "
               f"{', '.join(STUDY)}", file=sys.stderr)
         return 2
+    extra = list(getattr(args, "overrides", []))
+    load_scene(SCENES / "validation" / "cylinder_at_rest.toml", extra)   # a bad key: refused now
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"report coupling on {args.device}{' (quick)' if args.quick else ''}")
+    print(f"report coupling on {args.device}{' (quick)' if args.quick else ''}"
+          + (f", every case with {' '.join(extra)}" if extra else ""))
     print(f"{'case':<26} {'per D':>6} {'h mm':>6} {'value':>12} {'reference':>12} "
           f"{'error':>10} {'order':>6} {'s':>7}")
     all_rows, verdicts = [], {}
@@ -140,7 +145,8 @@ def coupling_report(args) -> int:
         full, quick, tolerance = STUDY[case]
         rows = []
         for grid in (quick if args.quick else full):
-            rows.append(run_case(case, grid, args.device))
+            rows.append(run_case(case, grid, args.device, extra))
+            rows[-1]["sets"] = " ".join(extra)
             if case != "divergence":
                 rows[-1]["case"] = case
             if case.startswith("coasting"):   # the known answer: the first row's value
