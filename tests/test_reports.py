@@ -66,6 +66,7 @@ def test_richardson_recovers_order_and_limit_of_a_power_law():
     assert "monotonically" in richardson([0.05, 0.07, 0.1], [1.0, 1.2, 1.1])["reason"]
     assert "monotonically" in richardson([0.05, 0.07, 0.1], [1.0, 1.0, 1.1])["reason"]
     assert "fewer than three" in richardson([0.05, 0.1], [1.0, 1.1])["reason"]
+    assert "three different" in richardson([0.05, 0.05, 0.1], [1.0, 1.2, 1.3])["reason"]
     # halving h from 0.1 to 0.05 changes q more than from 0.2 to 0.1: p < 0, no fit
     no = richardson([0.05, 0.1, 0.2], [1.0, 1.5, 1.6])
     assert "order <= 0" in no["reason"] and np.isnan(no["value"])
@@ -136,6 +137,7 @@ def test_swimmer_study_reads_the_runs_back(tmp_path, capsys):
         means.append(per_cycle[:2].mean())
         assert float(r["mean_m"]) == pytest.approx(means[-1], rel=1e-12)
         assert float(r["cycle_2_m"]) == pytest.approx(per_cycle[1], rel=1e-12)
+        assert float(r["inactive_band"]) == 0.3 and r["growth_m_per_cycle"] == "nan"  # 2 cycles
     assert float(rows[1]["change"]) == pytest.approx((means[0] - means[1]) / means[1])
     other = tmp_path / "nu"
     run_scene(load_scene(root / "scenes" / "aurelia_small.toml",

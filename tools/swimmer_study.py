@@ -3,12 +3,14 @@
     python tools/swimmer_study.py RUN_DIR [RUN_DIR ...] [--cycles 6-10] [--csv F] [--png F]
 
 Each RUN_DIR holds the run.h5 of one complete `jellywarp run` of a bell scene; the runs differ
-in their grid (and may in their step), not in the viscosity or the projection.
-For each run: the node spacing h, the distance per cycle, its mean over ``--cycles``, the change
-from the next coarser run relative to the finer, max over the steps of max|div u**| h / U (U the
+in their grid (and may in their step or their inactive band), not in the viscosity or the
+projection. For each run: the node spacing h, the band, the distance per cycle, its mean over
+``--cycles``, the change from the run above relative to this one, the growth (the slope of a
+line through the distance per cycle of cycles 2 and later), max over the steps of max|div u**| h / U (U the
 wall's largest normal speed plus the bell's largest speed, as `report coupling` measures it), the
 worst solve residual and the wall time. Through the three finest runs: the observed order, the
-Richardson value and a grid convergence index 1.25 |q_finest - q_0| as its error bar (Roache).
+Richardson value and a grid convergence index 1.25 |q_finest - q_0| as its error bar (Roache),
+where the runs share one band.
 """
 
 import argparse
@@ -50,8 +52,11 @@ def read_run(run_dir: Path, first: int, last: int) -> dict:
         sys.exit(f"{path}: {len(per_cycle)} cycles swum, --cycles asks for {first}-{last}")
     h = scene.domain.size[0] / scene.domain.resolution[0]
     speed = kinematics_of(scene.bell).max_normal_speed() + np.abs(body_v).max()
+    cycles = np.arange(1, len(per_cycle) + 1)
+    growth = np.polyfit(cycles[1:], per_cycle[1:], 1)[0] if len(per_cycle) > 2 else np.nan
     row.update(h=h, nodes="x".join(map(str, scene.domain.resolution)),
                viscosity=scene.fluid.viscosity, projection=scene.method.projection,
+               band=scene.method.inactive_band, growth=float(growth),
                per_cycle=per_cycle, mean=float(per_cycle[first - 1:last].mean()),
                divergence=float(divergence.max() * h / speed))
     return row
@@ -70,21 +75,25 @@ def main(argv=None) -> int:
         parser.error(f"--cycles {args.cycles}: expected FIRST-LAST, e.g. 6-10")
     if not 1 <= first <= last:
         parser.error(f"--cycles {args.cycles}: expected 1 <= FIRST <= LAST")
-    rows = sorted((read_run(r, first, last) for r in args.runs), key=lambda r: -r["h"])
+    rows = sorted((read_run(r, first, last) for r in args.runs), key=lambda r: (-r["h"], r["band"]))
     varying = {k for k in ("viscosity", "projection") if len({r[k] for r in rows}) > 1}
     if varying:
         sys.exit(f"the runs differ in {', '.join(sorted(varying))}: a study compares grids only")
     print(f"nu = {rows[0]['viscosity']:g} m^2/s, method.projection = {rows[0]['projection']}, "
           f"distance per cycle [mm], mean of cycles {first}-{last}")
-    print(f"{'h [mm]':>7} {'nodes':>9} {'mean':>7} {'change':>7} {'div h/U':>8} "
-          f"{'residual':>9} {'wall [s]':>9}  cycles 1-{len(rows[0]['per_cycle'])}")
+    print(f"{'h [mm]':>7} {'band':>6} {'nodes':>9} {'mean':>7} {'change':>7} {'growth':>7} "
+          f"{'div h/U':>8} {'residual':>9} {'wall [s]':>9}  cycles 1-{len(rows[0]['per_cycle'])}")
     for k, r in enumerate(rows):
         r["change"] = (rows[k - 1]["mean"] - r["mean"]) / r["mean"] if k else float("nan")
         cycles = ", ".join(f"{1e3 * d:.2f}" for d in r["per_cycle"])
-        print(f"{1e3 * r['h']:7.3f} {r['nodes']:>9} {1e3 * r['mean']:7.3f} "
-              f"{100 * r['change']:6.1f}% {r['divergence']:8.3f} {r['residual']:9.2e} "
-              f"{r['wall_time']:9.0f}  {cycles}")
+        print(f"{1e3 * r['h']:7.3f} {r['band']:6.3g} {r['nodes']:>9} {1e3 * r['mean']:7.3f} "
+              f"{100 * r['change']:6.1f}% {1e3 * r['growth']:+7.3f} {r['divergence']:8.3f} "
+              f"{r['residual']:9.2e} {r['wall_time']:9.0f}  {cycles}")
+    print("band: method.inactive_band [node spacings]; growth: the slope of a line through the "
+          "distance per cycle of cycles 2 and later [mm a cycle, per cycle]")
     fit = richardson([r["h"] for r in rows], [r["mean"] for r in rows])
+    if len({r["band"] for r in rows}) > 1:
+        fit = dict(fit, reason="the runs differ in method.inactive_band: no value across them")
     if fit["reason"]:
         print(f"Richardson: {fit['reason']}")
     else:
@@ -94,12 +103,14 @@ def main(argv=None) -> int:
     if args.csv:
         with open(args.csv, "w", newline="") as f:
             out = csv.writer(f)
-            out.writerow(["h_m", "nodes", "mean_m", "change", "divergence_h_over_U", "residual",
+            out.writerow(["h_m", "inactive_band", "nodes", "mean_m", "change",
+                          "growth_m_per_cycle", "divergence_h_over_U", "residual",
                           "wall_time_s", "steps"] + [f"cycle_{c + 1}_m"
                                                      for c in range(len(rows[0]["per_cycle"]))])
             for r in rows:
-                out.writerow([r["h"], r["nodes"], r["mean"], r["change"], r["divergence"],
-                              r["residual"], r["wall_time"], r["steps"], *r["per_cycle"]])
+                out.writerow([r["h"], r["band"], r["nodes"], r["mean"], r["change"],
+                              r["growth"], r["divergence"], r["residual"], r["wall_time"],
+                              r["steps"], *r["per_cycle"]])
         print(f"wrote {args.csv}")
     if args.png:
         plot(rows, fit, first, last, args.png)

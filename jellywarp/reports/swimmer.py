@@ -23,6 +23,8 @@ def richardson(h, q) -> dict:
         return no_fit("fewer than three grids")
     order = np.argsort(h)
     (h1, h2, h3), (q1, q2, q3) = np.asarray(h, float)[order][:3], np.asarray(q, float)[order][:3]
+    if not h1 < h2 < h3:
+        return no_fit("the three finest grids are not three different spacings")
     d21, d32 = q2 - q1, q3 - q2
     if d21 == 0 or d32 / d21 <= 0:
         return no_fit("the three finest grids do not change monotonically")
