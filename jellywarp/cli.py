@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     coup.add_argument("--device", type=_device, default="cpu", help="cpu or cuda:0 (default cpu)")
     coup.add_argument("--set", dest="overrides", action="append", default=[],
                       metavar="KEY=VALUE", help="a scene key every case runs with (repeatable, "
-                      "after the case's own), e.g. --set method.inactive_band=0.15")
+                      f"after the case's own), e.g. --set method.inactive_band=0.15; {KEYS}")
     coup.add_argument("--out", type=Path, default=Path("runs/coupling"),
                       help="folder (default runs/coupling)")
     evo = _command(rsub, "evolution", "evolutions (evolve.h5) against each other: best fitness "
