@@ -6,11 +6,11 @@ Each RUN_DIR holds the run.h5 of one complete `jellywarp run` of a bell scene; t
 in their grid (and may in their step or their inactive band), not in the viscosity or the
 projection. For each run: the node spacing h, the band, the distance per cycle, its mean over
 ``--cycles``, the change from the run above relative to this one, the growth (the slope of a
-line through the distance per cycle of cycles 2 and later), max over the steps of max|div u**| h / U (U the
-wall's largest normal speed plus the bell's largest speed, as `report coupling` measures it), the
-worst solve residual and the wall time. Through the three finest runs: the observed order, the
-Richardson value and a grid convergence index 1.25 |q_finest - q_0| as its error bar (Roache),
-where the runs share one band.
+line through the distance per cycle of cycles 2 and later), max over the steps of
+max|div u**| h / U (U the wall's largest normal speed plus the bell's largest speed, as
+`report coupling` measures it), the worst solve residual and the wall time. Through the three
+finest runs, where they share one band: the observed order, the Richardson value and a grid
+convergence index 1.25 |q_finest - q_0| as its error bar (Roache).
 """
 
 import argparse
@@ -75,7 +75,8 @@ def main(argv=None) -> int:
         parser.error(f"--cycles {args.cycles}: expected FIRST-LAST, e.g. 6-10")
     if not 1 <= first <= last:
         parser.error(f"--cycles {args.cycles}: expected 1 <= FIRST <= LAST")
-    rows = sorted((read_run(r, first, last) for r in args.runs), key=lambda r: (-r["h"], r["band"]))
+    rows = sorted((read_run(r, first, last) for r in args.runs),
+                  key=lambda r: (-r["h"], r["band"]))
     varying = {k for k in ("viscosity", "projection") if len({r[k] for r in rows}) > 1}
     if varying:
         sys.exit(f"the runs differ in {', '.join(sorted(varying))}: a study compares grids only")

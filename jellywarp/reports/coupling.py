@@ -11,7 +11,6 @@ import numpy as np
 
 from jellywarp.reports import coupling_cases as C
 from jellywarp.reports.common import write_csv
-from jellywarp.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -132,10 +131,7 @@ def coupling_report(args) -> int:
         print(f"report coupling: unknown case(s) {', '.join(unknown)}; known: "
               f"{', '.join(STUDY)}", file=sys.stderr)
         return 2
-    extra = list(getattr(args, "overrides", []))
-    load_scene(SCENES / "validation" / "cylinder_at_rest.toml", extra)   # a bad key: refused now
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    extra = list(getattr(args, "overrides", []))   # a bad key fails the first case's scene
     print(f"report coupling on {args.device}{' (quick)' if args.quick else ''}"
           + (f", every case with {' '.join(extra)}" if extra else ""))
     print(f"{'case':<26} {'per D':>6} {'h mm':>6} {'value':>12} {'reference':>12} "
@@ -168,6 +164,8 @@ def coupling_report(args) -> int:
         for r in rows:
             r.update(tolerance=tolerance, passed=word)
         all_rows += rows
+    out = Path(args.out)   # made only once the cases ran
+    out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "coupling.csv", all_rows,
               fieldnames=sorted({k for r in all_rows for k in r}, key=_column_order))
     _plot(all_rows, out / "coupling.png")
