@@ -92,9 +92,11 @@ def main(argv=None) -> int:
               f"{r['residual']:9.2e} {r['wall_time']:9.0f}  {cycles}")
     print("band: method.inactive_band [node spacings]; growth: the slope of a line through the "
           "distance per cycle of cycles 2 and later [mm a cycle, per cycle]")
-    fit = richardson([r["h"] for r in rows], [r["mean"] for r in rows])
     if len({r["band"] for r in rows}) > 1:
-        fit = dict(fit, reason="the runs differ in method.inactive_band: no value across them")
+        fit = dict(order=float("nan"), value=float("nan"),
+                   reason="the runs differ in method.inactive_band: no value across them")
+    else:
+        fit = richardson([r["h"] for r in rows], [r["mean"] for r in rows])
     if fit["reason"]:
         print(f"Richardson: {fit['reason']}")
     else:

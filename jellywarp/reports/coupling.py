@@ -131,7 +131,7 @@ def coupling_report(args) -> int:
         print(f"report coupling: unknown case(s) {', '.join(unknown)}; known: "
               f"{', '.join(STUDY)}", file=sys.stderr)
         return 2
-    extra = list(getattr(args, "overrides", []))   # a bad key fails the first case's scene
+    extra = list(args.overrides)   # a bad key fails the first case's scene
     print(f"report coupling on {args.device}{' (quick)' if args.quick else ''}"
           + (f", every case with {' '.join(extra)}" if extra else ""))
     print(f"{'case':<26} {'per D':>6} {'h mm':>6} {'value':>12} {'reference':>12} "
