@@ -8,6 +8,7 @@
 # records, what tools/swimmer_study.py reads) and its log into $OUT/converge.tgz.
 # RUNS: name:viscosity:[nx,ny][:key=value,...], e.g.
 #   x2s160:1e-5:[200,220]:bell.steps_per_cycle=160,bell.auto_substeps=false
+#   x6:1e-5:[300,330]:domain.size=[0.6,0.66],bell.position=[0.3,0.3]
 set -o pipefail
 export OPENBLAS_NUM_THREADS=1
 LIMIT=${LIMIT:-480}
@@ -29,7 +30,8 @@ go() {   # name viscosity resolution [more --set values]
 set -f   # the resolutions are not globs
 for run in ${RUNS:-x067:1e-5:[600,660] w067:1e-6:[600,660] x08:1e-5:[500,550] w08:1e-6:[500,550]}; do
   IFS=: read -r name nu res more <<< "$run"     # more: further key=value, comma-separated
-  IFS=, read -r -a extra <<< "$more"
+  # split at the commas that start a key (a value such as [0.6,0.66] keeps its own)
+  mapfile -t extra < <(printf '%s' "$more" | sed 's/,\([a-z]\)/\n\1/g')
   go $name $nu $res "${closed[@]}" "${extra[@]}"
 done
 set +f
