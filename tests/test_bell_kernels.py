@@ -237,14 +237,15 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     progress = _progress(c["step"], c["status"], device,
                          dt=wp.array([dt], dtype=wp.float64, device=device))
     wp.launch(KC.wall_source, (1, c["mw"]),
-              [wall, u_star, c["stroke"], _params(cell_area=h * h, rho=rho), progress, rhs_a,
-               rhs_b], device=device)
+              [wall, u_star, c["stroke"], c["body"], _params(cell_area=h * h, rho=rho), progress,
+               rhs_a, rhs_b], device=device)
     assert not rhs_a.numpy().any()   # still water and a rigid wall: no flux
     pressure = rng.normal(size=n + 1)
     acc = wp.zeros((1, NUM_ACC), dtype=wp.float64, device=device)
     p = wp.array(pressure[None], dtype=wp.float64, device=device)
     wp.launch(KC.wall_pressure_force, (1, c["mw"]), [wall, p, p, c["stroke"], c["step"],
-                                                     c["body"], c["status"], acc], device=device)
+                                                     c["body"], _params(), c["status"], acc],
+              device=device)
     lhs = np.dot(pressure[:n], rhs_b.numpy()[0, :n]) * h * h * dt / rho
     force_b = acc.numpy()[0, ACC_FORCE_B]
     assert abs(lhs - force_b) < 1e-12 * np.abs(wall.p_b.numpy()[0] * table.wall_ds[0]).sum()
@@ -253,7 +254,8 @@ def test_wall_stencil_sees_the_water_side_and_its_scatter_is_the_adjoint(device,
     assert abs(total - flux.sum()) < 1e-12 * np.abs(flux).sum()
     ones = wp.array(np.ones((1, n + 1)), dtype=wp.float64, device=device)
     wp.launch(KC.wall_pressure_force, (1, c["mw"]), [wall, ones, ones, c["stroke"], c["step"],
-                                                     c["body"], c["status"], acc], device=device)
+                                                     c["body"], _params(), c["status"], acc],
+              device=device)
     np.testing.assert_allclose(wall.p_a.numpy()[0, :m], 1.0, rtol=1e-13)
 
 

@@ -14,6 +14,7 @@ from jellywarp.bell import BellKinematics
 from jellywarp.kernels import bell_coupling as KC
 from jellywarp.kernels import layout as L
 from jellywarp.records import COLUMN
+from jellywarp.reports import coupling_cases
 from jellywarp.run import run_scene
 from jellywarp.scene import SceneError, load_scene
 from jellywarp.view import CreatureView
@@ -111,7 +112,8 @@ def _paper_force(batch, p, u):
     batch.work.acc.zero_()
     wp.launch(KC.wall_pressure_force, (1, batch.bodies.mw),
               [batch.bodies.wall, pressure, pressure, batch.bodies.stroke,
-               batch.state.step_count, batch.bodies.body, batch.state.status, batch.work.acc],
+               batch.state.step_count, batch.bodies.body, batch.bodies.params,
+               batch.state.status, batch.work.acc],
               device=dev)
     force_wall = float(batch.work.acc.numpy()[0, L.ACC_FORCE_A])
     wp.launch(KC.paper_wall_force, (1, batch.bodies.mw),
@@ -193,6 +195,24 @@ def test_linear_wall_weights_push_with_archimedes(n, device):
         used = count > 0
         np.testing.assert_allclose([psi[e, :count[e]].sum() for e in np.flatnonzero(used)], 1.0)
         assert (psi >= 0).all()   # the flux's weights stay Shepard's
+
+
+@pytest.mark.parametrize("centre", ["[0.1,0.1]", "[0.1013,0.1031]"])   # on and off symmetry
+def test_neumann_wall_pressure_pushes_with_archimedes(centre, device):
+    """method.wall_interpolation = neumann: the Shepard average carried to the wall by
+    dP/dn = rho (f_w - dW/dt).n makes a held cylinder in a resting column under gravity feel
+    rho g A (10 per D, 40 x 40 nodes, 50 steps): measured 4e-16 and +0.060% on and off the
+    lattice's symmetry, where the Shepard average alone gives +12.0% and +11.5% (the band 0.01
+    spacings; with 0.3 +15.3% and +16.0%, neumann 0 and -0.22%); the water stays at rest."""
+    scenes = SCENES
+    for band, shepard_error in ((0.01, 0.11), (0.3, 0.15)):
+        sets = [f"body.position={centre}", f"method.inactive_band={band}"]
+        row = coupling_cases.archimedes(scenes, 10, device, [*sets,
+                                                             "method.wall_interpolation=neumann"])
+        assert abs(row["error"]) < 0.005
+        assert row["max_speed"] < 1e-10
+        row = coupling_cases.archimedes(scenes, 10, device, sets)
+        assert row["error"] > shepard_error
 
 
 @pytest.mark.parametrize("case,overrides,substeps", [

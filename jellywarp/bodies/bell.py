@@ -58,6 +58,9 @@ def wall_state(creatures: int, capacity: int, device) -> "KB.Wall":
     wall.count = wp.zeros(shape, dtype=wp.int32, device=device)
     wall.p_a = wp.zeros(shape, dtype=wp.float64, device=device)
     wall.p_b = wp.zeros(shape, dtype=wp.float64, device=device)
+    wall.offset = wp.zeros(shape, dtype=wp.float64, device=device)
+    wall.dpdn_a = wp.zeros(shape, dtype=wp.float64, device=device)
+    wall.dpdn_b = wp.zeros(shape, dtype=wp.float64, device=device)
     return wall
 
 
@@ -86,7 +89,8 @@ class Bells:
         self.cutoff = max(self.reach, self.near_within)   # exact node distances within it
         self.body = body_state(batch.creatures, m.rho, dev)
         self.any_reaction = any(c.reaction for c in batch.creatures)
-        self.linear_wall = int(method.wall_interpolation == "linear")   # kernel flags
+        # kernel flags: 1 linear force weights, 2 Shepard's carried to the wall by dP/dn
+        self.linear_wall = ("shepard", "linear", "neumann").index(method.wall_interpolation)
         self.slip_wall = int(method.body_wall == "slip")
         self.v_pressure = self.body.v_pressure
         self.wall = wall_state(B, self.mw, dev)
@@ -207,7 +211,8 @@ class Bells:
         w = batch.work
         return [batch.zero(w.rhs_b),
                 batch.kernel(KC.wall_source, (batch.B, self.mw),
-                             [self.wall, w.u_star, self.stroke, self.params, batch.counters,
+                             [self.wall, w.u_star, self.stroke, self.body, self.params,
+                              batch.counters,
                               w.rhs_a, w.rhs_b])]
 
     def pressure_forces(self, batch) -> list:
@@ -216,7 +221,7 @@ class Bells:
         B, N, s, w = batch.B, batch.N, batch.state, batch.work
         out = [batch.kernel(KC.wall_pressure_force, (B, self.mw),
                             [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count, self.body,
-                             s.status, w.acc])]
+                             self.params, s.status, w.acc])]
         if self.any_reaction:
             out.append(batch.kernel(KC.reaction_force, (B, N),
                                     [batch.grid, self.presence, w.sol_a, w.sol_b, self.params,

@@ -69,6 +69,9 @@ class Wall:
     count: wp.array2d(dtype=wp.int32)        # (B, Mw) stencil sizes (0 for unused elements)
     p_a: wp.array2d(dtype=wp.float64)        # (B, Mw) P_a at the element [Pa]
     p_b: wp.array2d(dtype=wp.float64)        # (B, Mw) P_b at the element [Pa s/m]
+    offset: wp.array2d(dtype=wp.float64)     # (B, Mw) the stencil's mean distance off it [m]
+    dpdn_a: wp.array2d(dtype=wp.float64)     # (B, Mw) eq. 9's dP/dn there, V-free [Pa/m]
+    dpdn_b: wp.array2d(dtype=wp.float64)     # (B, Mw) and per unit V [Pa s/m^2]
 
 
 @wp.func
@@ -258,9 +261,12 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
                         wall.psi[b, e, n] = w
                         total += w
                         n += 1
+    offset = ZERO
     for s in range(n):
         wall.psi[b, e, s] = wall.psi[b, e, s] / total
         wall.psi_force[b, e, s] = wall.psi[b, e, s]
+        offset += wall.psi[b, e, s] * wp.dot(x[wall.index[b, e, s]] - xe, stroke.wall_n[b, row, e])
+    wall.offset[b, e] = offset
     wall.count[b, e] = n
     if n == 0:
         flag(fault, fault_value, b, FAULT_STENCIL, wp.float64(e))

@@ -19,7 +19,7 @@ from .structs import Grid, Presence, Progress
 # The implicit coupling: wall flux, wall pressure, the body's velocity
 # --------------------------------------------------------------------------------------------
 @wp.kernel(module=BODY_MODULE)
-def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
+def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke, body: Body,
                 params: BodyParams, progress: Progress, rhs_a: wp.array2d(dtype=wp.float64),
                 rhs_b: wp.array2d(dtype=wp.float64)):
     """The wall's share of eq. 9's right side [Pa/m^2], P = P_a + V P_b.
@@ -49,6 +49,12 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke,
     ds = stroke.wall_ds[b, row, e]
     flux_a = wp.dot(ue - params.hydrostatic * dt[b] - stroke.wall_v[b, row, e], normal) * ds
     flux_b = -normal[1] * ds
+    # the wall's Neumann condition dP/dn = rho (f_w - dW/dt).n, W = w_e + V e_y
+    before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
+    w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
+    w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
+    wall.dpdn_a[b, e] = rho * (wp.dot(params.hydrostatic, normal) - w_change / dt[b])
+    wall.dpdn_b[b, e] = -rho / dt[b] * normal[1]
     scale = rho / dt[b] / cell_area
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
@@ -95,11 +101,18 @@ def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke,
 @wp.kernel(module=BODY_MODULE)
 def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
                         p_b: wp.array2d(dtype=wp.float64), stroke: Stroke,
-                        step: wp.array(dtype=wp.int32), body: Body,
+                        step: wp.array(dtype=wp.int32), body: Body, params: BodyParams,
                         status: wp.array(dtype=wp.int32), acc: wp.array2d(dtype=wp.float64)):
     """P_a and P_b carried to wall element e (P_e = sum_i psi_ie P_i), and the y force
     -P_e n_y ds_e [N/m] of each summed over creature b's wall (unless its force is the
-    water's reaction, ``reaction_force``)."""
+    water's reaction, ``reaction_force``).
+
+    With method.wall_interpolation = neumann (params.linear_wall = 2) the Shepard average,
+    which lies at the stencil's mean distance delta_e off the wall, is carried to the wall
+    along the normal by the wall's own Neumann condition, the one eq. 9's wall flux imposes:
+    P_e - delta_e dP/dn, dP/dn = rho (f_w - dW/dt).n_e with dW/dt = (W_e - W_e^before)/dt, the
+    wall's acceleration over the step (its V-free part for P_a, its part per unit V, -rho/dt
+    n_y, for P_b; wall_source stores both)."""
     b, e = wp.tid()
     if status[b] != RUNNING:
         return
@@ -112,6 +125,9 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
         i = wall.index[b, e, s]
         pa += wall.psi_force[b, e, s] * p_a[b, i]
         pb += wall.psi_force[b, e, s] * p_b[b, i]
+    if params.linear_wall == 2:
+        pa -= wall.offset[b, e] * wall.dpdn_a[b, e]
+        pb -= wall.offset[b, e] * wall.dpdn_b[b, e]
     wall.p_a[b, e] = pa
     wall.p_b[b, e] = pb
     if body.reaction[b] == 1:

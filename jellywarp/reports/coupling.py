@@ -20,6 +20,8 @@ STUDY = {
                    "order >= 1.5 (fitted over the grids), the finest grid the closest"),
     "added_mass_penalized": ((50, 70, 100, 140, 200), (25, 50),
                              "order >= 1.5 (fitted over the grids), the finest grid the closest"),
+    "added_mass_neumann": ((50, 70, 100, 140, 200), (25, 50),
+                           "order >= 1.5 (fitted over the grids), the finest grid the closest"),
     "momentum_cylinder": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_cylinder_penalized": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_bell": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
@@ -29,6 +31,7 @@ STUDY = {
     "divergence_cylinder_penalized": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
     "archimedes": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "archimedes_linear": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
+    "archimedes_neumann": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "coasting": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
     "coasting_penalized": ((0.1, 0.025, 0.00625), (0.1, 0.05),
                            "V(2 s) / V1 within 2% whatever dt"),
@@ -105,6 +108,7 @@ VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_
                                      "method.remap=mls2_increment"],
             "_penalized": ["method.coupling=penalization"],
             "_linear": ["method.wall_interpolation=linear"],
+            "_neumann": ["method.wall_interpolation=neumann"],
             "_pairs": ["method.wall_viscosity=pairs"],
             "_extrapolated": ["method.wall_viscosity=extrapolated"]}
 

@@ -70,9 +70,11 @@ class Method:
     wall_interpolation: str = _key("shepard", "how the wall elements carry the node pressure "
                                    "that pushes a body: shepard (normalised eq. 2 weights over "
                                    "the water nodes that see the element, the adjoint of its "
-                                   "flux's) or linear (moving least squares, exact for linear "
-                                   "fields; the flux keeps Shepard's)",
-                                   choices=("shepard", "linear"))
+                                   "flux's), linear (moving least squares, exact for linear "
+                                   "fields; the flux keeps Shepard's) or neumann (Shepard's "
+                                   "average carried from its stencil's mean distance to the wall "
+                                   "by the wall's dP/dn = rho (f - dW/dt).n)",
+                                   choices=("shepard", "linear", "neumann"))
     body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
                           "samples of the wall's velocity) or slip (no samples: only the normal "
                           "velocity is held, by the pressure's wall flux)",
