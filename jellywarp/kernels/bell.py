@@ -1,7 +1,8 @@
 """Warp kernels of the bodies of a batch against the node grid (paper sec. 4 and 6;
 docs/design.md, "Adding a body"): where each creature's body is, which nodes and pairs it
 takes out of the water, the wall flux and pressure of the implicit coupling, the eqs. 10-12
-force, the body's move, the reflection of particles off it, its wall samples for the remap, and its record.
+force, the body's move, the reflection of particles off it, its wall samples for the remap,
+and its record.
 
 A contour is a closed polygon of M vertices (float64 ``vec2d``, counter-clockwise), edge k
 running from vertex k to vertex (k + 1) mod M. Creature b's contour at its step k is row
@@ -70,7 +71,7 @@ class Wall:
     p_a: wp.array2d(dtype=wp.float64)        # (B, Mw) P_a at the element [Pa]
     p_b: wp.array2d(dtype=wp.float64)        # (B, Mw) P_b at the element [Pa s/m]
     offset: wp.array2d(dtype=wp.float64)     # (B, Mw) the stencil's mean distance off it [m]
-    dpdn_a: wp.array2d(dtype=wp.float64)     # (B, Mw) eq. 9's dP/dn there, V-free [Pa/m]
+    dpdn_a: wp.array2d(dtype=wp.float64)     # (B, Mw) the wall's dP/dn, V-free [Pa/m]
     dpdn_b: wp.array2d(dtype=wp.float64)     # (B, Mw) and per unit V [Pa s/m^2]
 
 
@@ -217,13 +218,15 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     n_e): the water nodes i within ``radius`` [m] that see it from the water side (the segment
     from x_i to x_e + 1e-6 radius n_e crosses no edge), weighted by eq. 2 and normalised to sum
     to one (Shepard); with ``linear`` = 1, the pressure's made linearly exact
-    (``linear_weights``). An element that sees no water node is a fault (the body is too close
-    to a wall or thinner than the node spacing).
+    (``linear_weights``). Also the stencil's mean distance off the wall, delta_e = sum_i psi_ie
+    (x_i - x_e).n_e, where the Shepard average lies (``wall_pressure_force`` with ``linear`` = 2
+    carries it to the wall). An element that sees no water node is a fault (the body is too
+    close to a wall or thinner than the node spacing).
 
     By default the same weights psi_ie carry node pressures to the wall (P_e = sum_i psi_ie P_i)
     and wall fluxes to the nodes (their adjoint), so the pressure's work on the bell and the
     volume the bell displaces are one and the same sum (see wall_source and
-    wall_pressure_force); the linear pressure weights give that up.
+    wall_pressure_force); the linear pressure weights, and the neumann correction, give that up.
     """
     active = presence.active
     contour = presence.contour
@@ -265,7 +268,8 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     for s in range(n):
         wall.psi[b, e, s] = wall.psi[b, e, s] / total
         wall.psi_force[b, e, s] = wall.psi[b, e, s]
-        offset += wall.psi[b, e, s] * wp.dot(x[wall.index[b, e, s]] - xe, stroke.wall_n[b, row, e])
+        away = x[wall.index[b, e, s]] - xe
+        offset += wall.psi[b, e, s] * wp.dot(away, stroke.wall_n[b, row, e])
     wall.offset[b, e] = offset
     wall.count[b, e] = n
     if n == 0:

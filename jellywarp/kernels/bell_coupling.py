@@ -109,10 +109,11 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
 
     With method.wall_interpolation = neumann (params.linear_wall = 2) the Shepard average,
     which lies at the stencil's mean distance delta_e off the wall, is carried to the wall
-    along the normal by the wall's own Neumann condition, the one eq. 9's wall flux imposes:
-    P_e - delta_e dP/dn, dP/dn = rho (f_w - dW/dt).n_e with dW/dt = (W_e - W_e^before)/dt, the
-    wall's acceleration over the step (its V-free part for P_a, its part per unit V, -rho/dt
-    n_y, for P_b; wall_source stores both)."""
+    along the normal by the wall's Neumann condition (the momentum equation's normal part at a
+    wall the water moves with, viscous and curvature terms left out): P_e - delta_e dP/dn,
+    dP/dn = rho (f_w - dW/dt).n_e with dW/dt = (W_e - W_e^before)/dt the wall's acceleration
+    over the step (its V-free part for P_a, its part per unit V, -rho/dt n_y, for P_b;
+    wall_source stores both)."""
     b, e = wp.tid()
     if status[b] != RUNNING:
         return
