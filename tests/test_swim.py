@@ -204,14 +204,13 @@ def test_neumann_wall_pressure_pushes_with_archimedes(centre, device):
     rho g A (10 per D, 40 x 40 nodes, 50 steps): measured 4e-16 and +0.060% on and off the
     lattice's symmetry, where the Shepard average alone gives +12.0% and +11.5% (the band 0.01
     spacings; with 0.3 +15.3% and +16.0%, neumann 0 and -0.22%); the water stays at rest."""
-    scenes = SCENES
     for band, shepard_error in ((0.01, 0.11), (0.3, 0.15)):
         sets = [f"body.position={centre}", f"method.inactive_band={band}"]
-        row = coupling_cases.archimedes(scenes, 10, device, [*sets,
+        row = coupling_cases.archimedes(SCENES, 10, device, [*sets,
                                                              "method.wall_interpolation=neumann"])
         assert abs(row["error"]) < 0.005
         assert row["max_speed"] < 1e-10
-        row = coupling_cases.archimedes(scenes, 10, device, sets)
+        row = coupling_cases.archimedes(SCENES, 10, device, sets)
         assert row["error"] > shepard_error
 
 
