@@ -200,7 +200,7 @@ def test_linear_wall_weights_push_with_archimedes(n, device):
 @pytest.mark.parametrize("centre", ["[0.1,0.1]", "[0.1013,0.1031]"])   # on and off symmetry
 def test_neumann_wall_pressure_pushes_with_archimedes(centre, device):
     """method.wall_interpolation = neumann: the Shepard average carried to the wall by
-    dP/dn = rho (f_w - dW/dt).n makes a held cylinder in a resting column under gravity feel
+    dP/dn = rho (f - dW/dt).n makes a held cylinder in a resting column under gravity feel
     rho g A (10 per D, 40 x 40 nodes, 50 steps): measured 4e-16 and +0.060% on and off the
     lattice's symmetry, where the Shepard average alone gives +12.0% and +11.5% (the band 0.01
     spacings; with 0.3 +15.3% and +16.0%, neumann 0 and -0.22%); the water stays at rest."""

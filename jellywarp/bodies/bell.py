@@ -113,6 +113,7 @@ class Bells:
         p.viscous_pairs = ("remap", "pairs", "extrapolated").index(method.wall_viscosity)
         p.nu = float(m.nu)
         p.hydrostatic = m.hydrostatic
+        p.body_force = m.force
         p.reflecting = int(method.projection == "reflect" and self.body_is_free(batch))
         self.presence = self._presence(self.active, self.distance, self.contour)
         self.presence_next = self._presence(self.active_next, self.distance_next,

@@ -105,6 +105,7 @@ class BodyParams:
                                # own distance (kernels.wall_viscosity)
     nu: wp.float64             # kinematic viscosity [m^2/s]
     hydrostatic: wp.vec2d      # f_w, the body force the hydrostatic pressure balances [m/s^2]
+    body_force: wp.vec2d       # f, the whole body force on the water (periodic axes too) [m/s^2]
     reflecting: int            # 1: free bodies carry 2 V** - V_n at odd steps (the reflection)
 
 

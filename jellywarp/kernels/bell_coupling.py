@@ -49,11 +49,12 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke, 
     ds = stroke.wall_ds[b, row, e]
     flux_a = wp.dot(ue - params.hydrostatic * dt[b] - stroke.wall_v[b, row, e], normal) * ds
     flux_b = -normal[1] * ds
-    # the wall's Neumann condition dP/dn = rho (f_w - dW/dt).n, W = w_e + V e_y
+    # the wall's Neumann condition dP/dn = rho (f - dW/dt).n, W = w_e + V e_y (f the whole body
+    # force: along a periodic axis the water falls with it and holds no hydrostatic pressure)
     before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
     w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
     w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
-    wall.dpdn_a[b, e] = rho * (wp.dot(params.hydrostatic, normal) - w_change / dt[b])
+    wall.dpdn_a[b, e] = rho * (wp.dot(params.body_force, normal) - w_change / dt[b])
     wall.dpdn_b[b, e] = -rho / dt[b] * normal[1]
     scale = rho / dt[b] / cell_area
     for s in range(wall.count[b, e]):
@@ -111,7 +112,7 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
     which lies at the stencil's mean distance delta_e off the wall, is carried to the wall
     along the normal by the wall's Neumann condition (the momentum equation's normal part at a
     wall the water moves with, viscous and curvature terms left out): P_e - delta_e dP/dn,
-    dP/dn = rho (f_w - dW/dt).n_e with dW/dt = (W_e - W_e^before)/dt the wall's acceleration
+    dP/dn = rho (f - dW/dt).n_e with dW/dt = (W_e - W_e^before)/dt the wall's acceleration
     over the step (its V-free part for P_a, its part per unit V, -rho/dt n_y, for P_b;
     wall_source stores both)."""
     b, e = wp.tid()
