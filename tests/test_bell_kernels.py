@@ -62,7 +62,7 @@ def _params(**values):
     for name in ("re_base", "h", "rho", "cell_area", "reach", "margin", "cutoff",
                  "sample_offset"):
         setattr(params, name, float(values.pop(name, UNSET)))
-    for name in ("linear_wall", "slip_wall"):
+    for name in ("wall_pressure", "slip_wall"):
         setattr(params, name, int(values.pop(name, 0)))
     assert not values, values
     return params
@@ -201,7 +201,7 @@ def _cylinder_wall(device, h=0.2 / 50):
     fault_value = wp.zeros(1, dtype=wp.float64, device=device)
     wp.launch(KB.wall_stencil, (1, mw),
               [grid.id, gp, x, _presence(1, device, active=active, contour=contour), stroke, body,
-               _params(re_base=2.1 * h, linear_wall=0),
+               _params(re_base=2.1 * h, wall_pressure=0),
                _progress(step, status, device, fault, fault_value), wall], device=device)
     return dict(table=tables[0], stroke=stroke, body=body, step=step, pts=pts, x=x,
                 active=active, wall=wall, fault=fault, status=status, h=h, mw=mw,
@@ -283,7 +283,7 @@ def test_a_wall_element_that_sees_no_water_is_a_fault_of_its_creature_alone(devi
                          fault_value)
     wp.launch(KB.wall_stencil, (2, mw),
               [grid.id, gp, x, _presence(2, device, active=active, contour=contour), stroke, body,
-               _params(re_base=2.1 * h, linear_wall=0), progress, wall], device=device)
+               _params(re_base=2.1 * h, wall_pressure=0), progress, wall], device=device)
     assert list(fault.numpy()) == [0, FAULT_STENCIL]
 
 

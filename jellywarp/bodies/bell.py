@@ -89,8 +89,6 @@ class Bells:
         self.cutoff = max(self.reach, self.near_within)   # exact node distances within it
         self.body = body_state(batch.creatures, m.rho, dev)
         self.any_reaction = any(c.reaction for c in batch.creatures)
-        # kernel flags: 1 linear force weights, 2 Shepard's carried to the wall by dP/dn
-        self.linear_wall = ("shepard", "linear", "neumann").index(method.wall_interpolation)
         self.slip_wall = int(method.body_wall == "slip")
         self.v_pressure = self.body.v_pressure
         self.wall = wall_state(B, self.mw, dev)
@@ -106,7 +104,8 @@ class Bells:
         self.values = wp.zeros((B, m.pattern.nnz), **f64)
         self.params = KB.BodyParams()
         p = self.params
-        p.re_base, p.linear_wall, p.slip_wall = float(m.re_base), self.linear_wall, self.slip_wall
+        p.re_base, p.slip_wall = float(m.re_base), self.slip_wall
+        p.wall_pressure = ("shepard", "linear", "neumann").index(method.wall_interpolation)
         p.h, p.rho, p.cell_area = m.h, m.rho, m.cell_area
         p.reach, p.margin, p.cutoff = self.reach, self.margin, self.cutoff
         p.sample_offset = 1e-6 * m.h

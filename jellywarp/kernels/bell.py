@@ -92,7 +92,7 @@ class BodyParams:
     """The batch's settings of its bodies against the grid (the same for every creature)."""
 
     re_base: wp.float64        # the base effective radius: the wall stencils' reach [m]
-    linear_wall: int           # 1: the wall pressure's weights are linear MLS (else Shepard)
+    wall_pressure: int         # method.wall_interpolation: 0 shepard, 1 linear, 2 neumann
     slip_wall: int             # 1: no wall samples (a free-slip body)
     h: wp.float64              # node spacing [m]
     rho: wp.float64            # water density [kg/m^3]
@@ -218,11 +218,12 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     """Interpolation stencil of creature b's wall element e (on the contour, outward normal
     n_e): the water nodes i within ``radius`` [m] that see it from the water side (the segment
     from x_i to x_e + 1e-6 radius n_e crosses no edge), weighted by eq. 2 and normalised to sum
-    to one (Shepard); with ``linear`` = 1, the pressure's made linearly exact
-    (``linear_weights``). Also the stencil's mean distance off the wall, delta_e = sum_i psi_ie
-    (x_i - x_e).n_e, where the Shepard average lies (``wall_pressure_force`` with ``linear`` = 2
-    carries it to the wall). An element that sees no water node is a fault (the body is too
-    close to a wall or thinner than the node spacing).
+    to one (Shepard); with ``linear`` = 1 (method.wall_interpolation = linear), the pressure's
+    made linearly exact (``linear_weights``). Also the stencil's mean distance off the wall,
+    delta_e = sum_i psi_ie (x_i - x_e).n_e, where the Shepard average lies
+    (``wall_pressure_force`` with ``linear`` = 2, neumann, carries it to the wall). An element
+    that sees no water node is a fault (the body is too close to a wall or thinner than the
+    node spacing).
 
     By default the same weights psi_ie carry node pressures to the wall (P_e = sum_i psi_ie P_i)
     and wall fluxes to the nodes (their adjoint), so the pressure's work on the bell and the
@@ -232,7 +233,7 @@ def wall_stencil(grid: wp.uint64, grid_points: wp.array(dtype=wp.vec3),
     active = presence.active
     contour = presence.contour
     radius = params.re_base
-    linear = params.linear_wall
+    linear = params.wall_pressure
     step = progress.step
     status = progress.status
     fault = progress.fault

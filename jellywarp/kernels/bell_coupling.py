@@ -49,13 +49,14 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke, 
     ds = stroke.wall_ds[b, row, e]
     flux_a = wp.dot(ue - params.hydrostatic * dt[b] - stroke.wall_v[b, row, e], normal) * ds
     flux_b = -normal[1] * ds
-    # the wall's Neumann condition dP/dn = rho (f - dW/dt).n, W = w_e + V e_y (f the whole body
-    # force: along a periodic axis the water falls with it and holds no hydrostatic pressure)
-    before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
-    w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
-    w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
-    wall.dpdn_a[b, e] = rho * (wp.dot(params.body_force, normal) - w_change / dt[b])
-    wall.dpdn_b[b, e] = -rho / dt[b] * normal[1]
+    if params.wall_pressure == 2:   # neumann: the wall's dP/dn, for wall_pressure_force
+        # dP/dn = rho (f - dW/dt).n, W = w_e + V e_y (f the whole body force: along a periodic
+        # axis the water falls with it and holds no hydrostatic pressure)
+        before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
+        w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
+        w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
+        wall.dpdn_a[b, e] = rho * (wp.dot(params.body_force, normal) - w_change / dt[b])
+        wall.dpdn_b[b, e] = -rho / dt[b] * normal[1]
     scale = rho / dt[b] / cell_area
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
@@ -108,7 +109,7 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
     -P_e n_y ds_e [N/m] of each summed over creature b's wall (unless its force is the
     water's reaction, ``reaction_force``).
 
-    With method.wall_interpolation = neumann (params.linear_wall = 2) the Shepard average,
+    With method.wall_interpolation = neumann (params.wall_pressure = 2) the Shepard average,
     which lies at the stencil's mean distance delta_e off the wall, is carried to the wall
     along the normal by the wall's Neumann condition (the momentum equation's normal part at a
     wall the water moves with, viscous and curvature terms left out): P_e - delta_e dP/dn,
@@ -127,7 +128,7 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
         i = wall.index[b, e, s]
         pa += wall.psi_force[b, e, s] * p_a[b, i]
         pb += wall.psi_force[b, e, s] * p_b[b, i]
-    if params.linear_wall == 2:
+    if params.wall_pressure == 2:
         pa -= wall.offset[b, e] * wall.dpdn_a[b, e]
         pb -= wall.offset[b, e] * wall.dpdn_b[b, e]
     wall.p_a[b, e] = pa
