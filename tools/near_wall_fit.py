@@ -21,7 +21,8 @@ eq. 9's row is the Laplacian H_xx + H_yy of the weighted least-squares quadratic
 kept neighbours (eq. 2's weights) and the wall's Neumann condition dP/dn = -rho a.n at the wall
 elements it sees (weight w(r) ds/h each), the Neumann data on the right side; the wall
 pressure is each stencil node's fit extrapolated to the element, averaged with the Shepard
-weights. The rest of eq. 9 (the water's MPS rows, the box's ghosts, the border) is the code's.
+weights (or, a column more, the Shepard average of the nodes' pressures as the code reads
+it). The rest of eq. 9 (the water's MPS rows, the box's ghosts, the border) is the code's.
 """
 
 import argparse
@@ -283,7 +284,8 @@ def added_mass(n: int, sets=(), offset: float = 0.0) -> dict:
             c = near[int(i)].coefficients(p, i, dpdn, h)
             pe[e] += w * (p[i] + basis((g.xe[e] - g.x[i]) / h)[0] @ c)
     return dict(per_diameter=2 * cc.R / h, code=float(batch.bodies.body.added_mass.numpy()[0])
-                / reference - 1.0, scheme=scheme, fit=mass(pe), cut_rows=len(cut_rows))
+                / reference - 1.0, scheme=scheme, fit=mass(pe), fit_shepard=mass(shepard(g, p)),
+                cut_rows=len(cut_rows))
 
 
 def order(e_coarse, e_fine, n_coarse, n_fine):
@@ -300,14 +302,16 @@ def main(argv=None) -> int:
     grids = [int(s) for s in a.grids.split(",")]
     print(f"settings: {a.set or 'defaults'}; centre {a.offset} h off the box's")
     if a.what == "added-mass":
-        print("| per D | code | its matrix here | fit rows | cut rows |")
-        print("| --- | --- | --- | --- | --- |")
+        print("| per D | code | its matrix here | fit rows | fit rows, P read by Shepard "
+              "| cut rows |")
+        print("| --- | --- | --- | --- | --- | --- |")
         done = []
         for n in grids:
             r = added_mass(n, a.set, a.offset)
             done.append((n, r))
             print(f"| {r['per_diameter']:.1f} | {100 * r['code']:+.3f}% "
-                  f"| {100 * r['scheme']:+.3f}% | {100 * r['fit']:+.3f}% | {r['cut_rows']} |",
+                  f"| {100 * r['scheme']:+.3f}% | {100 * r['fit']:+.3f}% "
+                  f"| {100 * r['fit_shepard']:+.3f}% | {r['cut_rows']} |",
                   flush=True)
         if len(done) > 1:
             (n1, r1), (n2, r2) = done[0], done[-1]
