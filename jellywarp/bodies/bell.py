@@ -15,6 +15,7 @@ from jellywarp.kernels import bell as KB
 from jellywarp.kernels import bell_coupling as KC
 from jellywarp.kernels import bell_move as KM
 from jellywarp.kernels import fluid as K
+from jellywarp.kernels import wall_fit as KF
 from jellywarp.kernels import wall_viscosity as KV
 from jellywarp.kernels.layout import NUM_BODY_FIELDS
 from jellywarp.kernels.structs import Presence
@@ -62,6 +63,16 @@ def wall_state(creatures: int, capacity: int, device) -> "KB.Wall":
     wall.dpdn_a = wp.zeros(shape, dtype=wp.float64, device=device)
     wall.dpdn_b = wp.zeros(shape, dtype=wp.float64, device=device)
     return wall
+
+
+def fit_state(creatures: int, nodes: int, device) -> "KF.WallFit":
+    """Room for method.pressure_rows = fit's fits at ``nodes`` nodes (0: the option off)."""
+    fit = KF.WallFit()
+    fit.m = wp.zeros((creatures, nodes, KF.PACKED), dtype=wp.float64, device=device)
+    fit.row = wp.zeros((creatures, nodes), dtype=wp.int32, device=device)
+    fit.wall_a = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
+    fit.wall_b = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
+    return fit
 
 
 class Bells:
@@ -114,6 +125,8 @@ class Bells:
         p.hydrostatic = m.hydrostatic
         p.body_force = m.force
         p.reflecting = int(method.projection == "reflect" and self.body_is_free(batch))
+        self.fit_rows = method.pressure_rows == "fit"
+        self.fit = fit_state(B, N if self.fit_rows else 0, dev)
         self.presence = self._presence(self.active, self.distance, self.contour)
         self.presence_next = self._presence(self.active_next, self.distance_next,
                                             self.contour_next)
@@ -194,7 +207,23 @@ class Bells:
                               self.body, self.params, batch.counters, self.wall]),
                 batch.kernel(K.pressure_matrix, (B, N),
                              [batch.grid, self.presence, m.pattern_struct(), s.status,
-                              self.values])]
+                              self.values])] + self._fits(batch)
+
+    def _fits(self, batch) -> list:
+        """With method.pressure_rows = fit: the fits beside the wall, and eq. 9's rows of the
+        nodes with a cut pair replaced by their Laplacians (kernels/wall_fit.py)."""
+        if not self.fit_rows:
+            return []
+        m, B, N, f = batch.model, batch.B, batch.N, self.fit
+        return [batch.zero(f.m), batch.zero(f.row),
+                batch.kernel(KF.fit_wall_moments, (B, self.mw),
+                             [self.wall, self.stroke, self.body, self.params, m.x, m.re,
+                              batch.counters, f]),
+                batch.kernel(KF.fit_invert, (B, N),
+                             [batch.grid, self.presence, self.params, batch.counters, f]),
+                batch.kernel(KF.fit_matrix, (B, N),
+                             [batch.grid, self.presence, m.pattern_struct(), self.params, f,
+                              batch.state.status, self.values])]
 
     def predictor(self, batch) -> list:
         """The viscous term of eq. 5's water-body pairs: measured as the body's viscous force,
@@ -208,7 +237,14 @@ class Bells:
     def pressure_sources(self, batch) -> list:
         """The wall flux into eq. 9's right sides: P_a's (the deformation) and P_b's (a unit
         body velocity)."""
-        w = batch.work
+        w, m, f = batch.work, batch.model, self.fit
+        if self.fit_rows:   # the wall's Neumann data through the fits, no flux
+            return [batch.zero(w.rhs_b), batch.zero(f.wall_a), batch.zero(f.wall_b),
+                    batch.kernel(KF.fit_rhs_rows, (batch.B, batch.N),
+                                 [w.div_before, self.params, batch.counters, f, w.rhs_a]),
+                    batch.kernel(KF.fit_source, (batch.B, self.mw),
+                                 [self.wall, self.stroke, self.body, self.params, m.x, m.re,
+                                  batch.counters, f, w.rhs_a, w.rhs_b])]
         return [batch.zero(w.rhs_b),
                 batch.kernel(KC.wall_source, (batch.B, self.mw),
                              [self.wall, w.u_star, self.stroke, self.body, self.params,
@@ -222,6 +258,11 @@ class Bells:
         out = [batch.kernel(KC.wall_pressure_force, (B, self.mw),
                             [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count, self.body,
                              self.params, s.status, w.acc])]
+        if self.fit_rows:
+            out = [batch.kernel(KF.fit_wall_pressure, (B, self.mw),
+                                [batch.grid, self.presence, self.wall, self.fit, w.sol_a,
+                                 w.sol_b, self.stroke, self.body, self.params, batch.counters,
+                                 w.acc])]
         if self.any_reaction:
             out.append(batch.kernel(KC.reaction_force, (B, N),
                                     [batch.grid, self.presence, w.sol_a, w.sol_b, self.params,

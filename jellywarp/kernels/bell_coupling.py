@@ -18,6 +18,22 @@ from .structs import Grid, Presence, Progress
 # --------------------------------------------------------------------------------------------
 # The implicit coupling: wall flux, wall pressure, the body's velocity
 # --------------------------------------------------------------------------------------------
+@wp.func
+def wall_dpdn(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
+              step: wp.array(dtype=wp.int32), dt: wp.array(dtype=wp.float64), b: int, e: int,
+              row: int):
+    """The wall's Neumann condition at element e, dP/dn = rho (f - dW/dt).n_e [Pa/m] with
+    dW/dt = (W_e - W_e^before) / dt, W = w_e + V e_y (f the whole body force: along a periodic
+    axis the water falls with it and holds no hydrostatic pressure): its V-free part into
+    wall.dpdn_a, its part per unit V, -rho/dt n_y, into wall.dpdn_b."""
+    normal = stroke.wall_n[b, row, e]
+    before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
+    w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
+    w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
+    wall.dpdn_a[b, e] = params.rho * (wp.dot(params.body_force, normal) - w_change / dt[b])
+    wall.dpdn_b[b, e] = -params.rho / dt[b] * normal[1]
+
+
 @wp.kernel(module=BODY_MODULE)
 def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke, body: Body,
                 params: BodyParams, progress: Progress, rhs_a: wp.array2d(dtype=wp.float64),
@@ -50,13 +66,7 @@ def wall_source(wall: Wall, u_star: wp.array2d(dtype=wp.vec2d), stroke: Stroke, 
     flux_a = wp.dot(ue - params.hydrostatic * dt[b] - stroke.wall_v[b, row, e], normal) * ds
     flux_b = -normal[1] * ds
     if params.wall_pressure == 2:   # neumann: the wall's dP/dn, for wall_pressure_force
-        # dP/dn = rho (f - dW/dt).n, W = w_e + V e_y (f the whole body force: along a periodic
-        # axis the water falls with it and holds no hydrostatic pressure)
-        before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
-        w_before = stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
-        w_change = wp.dot(stroke.wall_v[b, row, e] - w_before, normal)
-        wall.dpdn_a[b, e] = rho * (wp.dot(params.body_force, normal) - w_change / dt[b])
-        wall.dpdn_b[b, e] = -rho / dt[b] * normal[1]
+        wall_dpdn(wall, stroke, body, params, step, dt, b, e, row)
     scale = rho / dt[b] / cell_area
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]

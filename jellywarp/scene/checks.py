@@ -183,11 +183,12 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 
 
 def check_coupling(scene: Scene) -> None:
-    """What method.coupling = penalization, method.remap = mls2_increment and
-    method.projection = reflect can hold: a rigid body the grid does not follow, free only when
-    neutrally buoyant and without gravity; the increment remap beside a cut body only with the
+    """What method.coupling = penalization, method.remap = mls2_increment,
+    method.projection = reflect and method.pressure_rows = fit can hold: a rigid body the grid
+    does not follow, free only when neutrally buoyant and without gravity; the increment remap beside a cut body only with the
     closed wall gradient and the viscous pairs; the reflection with cut bodies, an implicit
-    drive and no weight to reflect."""
+    drive and no weight to reflect; the fit rows beside a cut body, reading their own wall
+    pressure."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
@@ -209,6 +210,10 @@ def check_coupling(scene: Scene) -> None:
                          "\"extrapolated\" (particles at rest keep their velocity, so only "
                          "the viscous pairs hold the no-slip): docs/validation.md, \"The "
                          "projection beside the wall\"")
+    if m.pressure_rows == "fit" and (m.coupling != "cut" or m.wall_interpolation != "shepard"):
+        raise SceneError("method.pressure_rows = \"fit\" reads the wall pressure from its own "
+                         "fits beside a cut body: it needs method.coupling = \"cut\" and "
+                         "method.wall_interpolation = \"shepard\"")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:

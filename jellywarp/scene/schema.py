@@ -75,6 +75,12 @@ class Method:
                                    "average carried from its stencil's mean distance to the wall "
                                    "by the wall's dP/dn = rho (f - dW/dt).n)",
                                    choices=("shepard", "linear", "neumann"))
+    pressure_rows: str = _key("cut", "eq. 9's rows at the water nodes whose pairs a body cuts: "
+                              "cut (eq. 5 over the kept pairs, the wall's flux on the right "
+                              "side through the Shepard stencils) or fit (the Laplacian of a "
+                              "weighted least-squares quadratic through the kept neighbours and "
+                              "the wall's dP/dn = rho (f - dW/dt).n, the wall pressure read from "
+                              "the same fits at the wall)", choices=("cut", "fit"))
     body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
                           "samples of the wall's velocity) or slip (no samples: only the normal "
                           "velocity is held, by the pressure's wall flux)",
