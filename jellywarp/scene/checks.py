@@ -185,10 +185,10 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment,
     method.projection = reflect and method.pressure_rows = fit can hold: a rigid body the grid
-    does not follow, free only when neutrally buoyant and without gravity; the increment remap beside a cut body only with the
-    closed wall gradient and the viscous pairs; the reflection with cut bodies, an implicit
-    drive and no weight to reflect; the fit rows beside a cut body, reading their own wall
-    pressure."""
+    does not follow, free only when neutrally buoyant and without gravity; the increment remap
+    beside a cut body only with the closed wall gradient and the viscous pairs; the reflection
+    with cut bodies, an implicit drive and no weight to reflect; the fit rows beside a cut
+    body, reading their own wall pressure."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
