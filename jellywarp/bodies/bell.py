@@ -72,6 +72,9 @@ def fit_state(creatures: int, nodes: int, device) -> "KF.WallFit":
     fit.row = wp.zeros((creatures, nodes), dtype=wp.int32, device=device)
     fit.wall_a = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
     fit.wall_b = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
+    fit.div_m = wp.zeros((creatures, nodes, KF.DIV_PACKED), dtype=wp.float64, device=device)
+    fit.div_n = wp.zeros((creatures, nodes, 8), dtype=wp.float64, device=device)
+    fit.div_s = wp.zeros((creatures, nodes, 4), dtype=wp.float64, device=device)
     return fit
 
 
@@ -215,7 +218,8 @@ class Bells:
         if not self.fit_rows:
             return []
         m, B, N, f = batch.model, batch.B, batch.N, self.fit
-        return [batch.zero(f.m), batch.zero(f.row),
+        return [batch.zero(f.m), batch.zero(f.row), batch.zero(f.div_m), batch.zero(f.div_n),
+                batch.zero(f.div_s),
                 batch.kernel(KF.fit_wall_moments, (B, self.mw),
                              [self.wall, self.stroke, self.body, self.params, m.x, m.re,
                               batch.counters, f]),
@@ -240,8 +244,9 @@ class Bells:
         w, m, f = batch.work, batch.model, self.fit
         if self.fit_rows:   # the wall's Neumann data through the fits, no flux
             return [batch.zero(w.rhs_b), batch.zero(f.wall_a), batch.zero(f.wall_b),
-                    batch.kernel(KF.fit_rhs_rows, (batch.B, batch.N),
-                                 [w.div_before, self.params, batch.counters, f, w.rhs_a]),
+                    batch.kernel(KF.fit_divergence, (batch.B, batch.N),
+                                 [batch.grid, self.presence, self.params, batch.counters, f,
+                                  w.u_star, w.div_before, w.rhs_a]),
                     batch.kernel(KF.fit_source, (batch.B, self.mw),
                                  [self.wall, self.stroke, self.body, self.params, m.x, m.re,
                                   batch.counters, f, w.rhs_a, w.rhs_b])]
@@ -274,10 +279,15 @@ class Bells:
         return out
 
     def projection(self, batch) -> list:
-        """With method.wall_gradient = closed, the wall's share of eq. 4 in u**."""
+        """With method.wall_gradient = closed, the wall's share of eq. 4 in u**; with
+        method.pressure_rows = fit, eq. 8 at the fit rows from the pressure's fits."""
+        m, w = batch.model, batch.work
+        if self.fit_rows:
+            return [batch.kernel(KF.fit_projection, (batch.B, batch.N),
+                                 [batch.grid, self.presence, self.params, batch.counters,
+                                  self.fit, w.p_next, self.body, w.u_star, w.u_proj])]
         if batch.scene.method.wall_gradient != "closed":
             return []
-        m, w = batch.model, batch.work
         return [batch.kernel(KC.wall_gradient, (batch.B, self.mw),
                              [self.wall, w.p_next, self.stroke, self.params, m.x,
                               batch.counters, w.u_proj])]

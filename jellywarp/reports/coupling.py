@@ -22,6 +22,8 @@ STUDY = {
                              "order >= 1.5 (fitted over the grids), the finest grid the closest"),
     "added_mass_neumann": ((50, 70, 100, 140, 200), (25, 50),
                            "order >= 1.5 (fitted over the grids), the finest grid the closest"),
+    "added_mass_fit": ((50, 70, 100, 140, 200), (25, 50),
+                       "order >= 1.5 (fitted over the grids), the finest grid the closest"),
     "momentum_cylinder": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_cylinder_penalized": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_bell": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
@@ -32,6 +34,7 @@ STUDY = {
     "archimedes": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "archimedes_linear": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "archimedes_neumann": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
+    "archimedes_fit": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "coasting": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
     "coasting_penalized": ((0.1, 0.025, 0.00625), (0.1, 0.05),
                            "V(2 s) / V1 within 2% whatever dt"),
@@ -109,6 +112,7 @@ VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_
             "_penalized": ["method.coupling=penalization"],
             "_linear": ["method.wall_interpolation=linear"],
             "_neumann": ["method.wall_interpolation=neumann"],
+            "_fit": ["method.pressure_rows=fit"],
             "_pairs": ["method.wall_viscosity=pairs"],
             "_extrapolated": ["method.wall_viscosity=extrapolated"]}
 

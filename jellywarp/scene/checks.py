@@ -202,18 +202,21 @@ def check_coupling(scene: Scene) -> None:
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
     if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
-            and (m.wall_gradient != "closed" or m.wall_viscosity == "remap")):
+            and ((m.wall_gradient != "closed" and m.pressure_rows != "fit")
+                 or m.wall_viscosity == "remap")):
         raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
-                         "method.wall_gradient = \"closed\" (with the cut gradient the "
-                         "projection amplifies modes by the wall, which only the plain fit's "
-                         "smoothing damps) and method.wall_viscosity = \"pairs\" or "
+                         "method.wall_gradient = \"closed\" or method.pressure_rows = "
+                         "\"fit\" (with the cut gradient the projection amplifies modes by "
+                         "the wall, which only the plain fit's smoothing damps) and method.wall_viscosity = \"pairs\" or "
                          "\"extrapolated\" (particles at rest keep their velocity, so only "
                          "the viscous pairs hold the no-slip): docs/validation.md, \"The "
                          "projection beside the wall\"")
-    if m.pressure_rows == "fit" and (m.coupling != "cut" or m.wall_interpolation != "shepard"):
-        raise SceneError("method.pressure_rows = \"fit\" reads the wall pressure from its own "
-                         "fits beside a cut body: it needs method.coupling = \"cut\" and "
-                         "method.wall_interpolation = \"shepard\"")
+    if m.pressure_rows == "fit" and (m.coupling != "cut" or m.wall_interpolation != "shepard"
+                                     or m.wall_gradient != "cut"):
+        raise SceneError("method.pressure_rows = \"fit\" takes the divergence, the gradient and "
+                         "the wall pressure beside a cut body from its own fits: it needs "
+                         "method.coupling = \"cut\", method.wall_interpolation = \"shepard\" "
+                         "and method.wall_gradient = \"cut\"")
     if m.coupling != "penalization" or b is None:
         return
     if b.follow:
