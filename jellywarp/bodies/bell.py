@@ -72,9 +72,7 @@ def fit_state(creatures: int, nodes: int, device) -> "KF.WallFit":
     fit.row = wp.zeros((creatures, nodes), dtype=wp.int32, device=device)
     fit.wall_a = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
     fit.wall_b = wp.zeros((creatures, nodes, KF.FIT), dtype=wp.float64, device=device)
-    fit.div_m = wp.zeros((creatures, nodes, KF.DIV_PACKED), dtype=wp.float64, device=device)
-    fit.div_n = wp.zeros((creatures, nodes, 8), dtype=wp.float64, device=device)
-    fit.div_s = wp.zeros((creatures, nodes, 4), dtype=wp.float64, device=device)
+    fit.grad_u = wp.zeros((creatures, nodes, 4), dtype=wp.float64, device=device)
     return fit
 
 
@@ -218,8 +216,7 @@ class Bells:
         if not self.fit_rows:
             return []
         m, B, N, f = batch.model, batch.B, batch.N, self.fit
-        return [batch.zero(f.m), batch.zero(f.row), batch.zero(f.div_m), batch.zero(f.div_n),
-                batch.zero(f.div_s),
+        return [batch.zero(f.m), batch.zero(f.row),
                 batch.kernel(KF.fit_wall_moments, (B, self.mw),
                              [self.wall, self.stroke, self.body, self.params, m.x, m.re,
                               batch.counters, f]),
@@ -249,7 +246,7 @@ class Bells:
                                   w.u_star, w.div_before, w.rhs_a]),
                     batch.kernel(KF.fit_source, (batch.B, self.mw),
                                  [self.wall, self.stroke, self.body, self.params, m.x, m.re,
-                                  batch.counters, f, w.rhs_a, w.rhs_b])]
+                                  batch.counters, f, w.u_star, w.rhs_a, w.rhs_b])]
         return [batch.zero(w.rhs_b),
                 batch.kernel(KC.wall_source, (batch.B, self.mw),
                              [self.wall, w.u_star, self.stroke, self.body, self.params,

@@ -18,18 +18,18 @@ fields: alpha goes into eq. 9's matrix (the row keeps its pattern, the node's ne
 beta g onto its right side, P_a's and P_b's parts apart (P = P_a + V P_b). The host prototype
 with the same rows (tools/near_wall_fit.py) gave the added mass at second order.
 
-The same nodes' divergence (eq. 9's right side) and gradient (eq. 8) come from fits too: the
-gradient G of u* (unknowns G_xx, G_xy, G_yx, G_yy) by weighted least squares through the kept
-real neighbours, G r_j = u*_j - u*_i, and the wall's normal velocity, n_e.(u*_i + G r_e) =
-u*_e.n_e with u*_e = W_e^before + dt f (the wall the water moved with, pushed by the body
-force), k_e = (n_x r_x, n_x r_y, n_y r_x, n_y r_y) its row: <div u*> = G_xx + G_yy; and
-<grad P> = (c_0, c_1) / h of the pressure's fit above, its wall data taken at the body's new
-velocity (P = P_a + V P_b)."""
+The same nodes' divergence (eq. 9's right side) and gradient (eq. 8) come from fits too:
+<div u*> is the trace of u*'s weighted linear least-squares gradient over the kept real
+neighbours; the wall's Neumann data is the projection's, g_e = rho/dt (u*_e - W_e).n_e, with
+u*_e the water's u* at the wall (each stencil node's linear fit extrapolated to the element,
+their Shepard average) and W_e = w_e + V e_y the wall's velocity over the step, so that the
+projection leaves u**.n = W.n at the wall (struck from rest, u* = 0, it gives the added mass's
+impulse); <grad P> = (c_0, c_1) / h of the pressure's fit above, its wall data at the body's
+new velocity V (P = P_a + V P_b)."""
 
 import warp as wp
 
 from .bell import Body, BodyParams, Stroke, Wall, place_of, stroke_row
-from .bell_coupling import wall_dpdn
 from .fluid import flag
 from .layout import ACC_FORCE_A, ACC_FORCE_B, BODY_MODULE, FAULT_STENCIL, HALF, RUNNING, ZERO
 from .operators import is_active, pair_kept, weight
@@ -37,7 +37,6 @@ from .structs import Grid, Pattern, Presence, Progress
 
 FIT = 5                                        # the fit's unknowns
 PACKED = 15                                    # its symmetric 5 x 5 matrices, packed
-DIV_PACKED = 10                                # the divergence fit's symmetric 4 x 4, packed
 mat55d = wp.types.matrix(shape=(5, 5), dtype=wp.float64)
 vec5d = wp.types.vector(length=5, dtype=wp.float64)
 FLAT = wp.constant(wp.float64(1.0e-12))        # a pivot below this times M's largest: no fit
@@ -51,9 +50,8 @@ class WallFit:
     row: wp.array2d(dtype=wp.int32)        # (B, N) 0 none, 1 a fit, 2 its eq. 9 row is the fit
     wall_a: wp.array3d(dtype=wp.float64)   # (B, N, 5) sum_e w_ie m_e h g_e, V-free [Pa]
     wall_b: wp.array3d(dtype=wp.float64)   # (B, N, 5) the same per unit V [Pa s/m]
-    div_m: wp.array3d(dtype=wp.float64)    # (B, N, 10) the divergence fit's wall share of K
-    div_n: wp.array3d(dtype=wp.float64)    # (B, N, 8) sum_e w_ie k_e n_e^T (4 x 2)
-    div_s: wp.array3d(dtype=wp.float64)    # (B, N, 4) sum_e w_ie k_e (u*_e.n_e) [m/s]
+    grad_u: wp.array3d(dtype=wp.float64)   # (B, N, 4) u*'s linear fit: du_x/dx, du_x/dy,
+                                           # du_y/dx, du_y/dy [1/s]
 
 
 @wp.func
@@ -61,13 +59,6 @@ def packed(a: int, b: int) -> int:
     """Slot of entry (a, b) of a packed symmetric 5 x 5 matrix."""
     lo = wp.min(a, b)
     return lo * FIT - lo * (lo - 1) // 2 + wp.max(a, b) - lo
-
-
-@wp.func
-def packed4(a: int, b: int) -> int:
-    """Slot of entry (a, b) of a packed symmetric 4 x 4 matrix."""
-    lo = wp.min(a, b)
-    return lo * 4 - lo * (lo - 1) // 2 + wp.max(a, b) - lo
 
 
 @wp.func
@@ -104,9 +95,8 @@ def laplacian_row(fit: WallFit, b: int, i: int, h: wp.float64) -> vec5d:
 def fit_wall_moments(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
                      x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64),
                      progress: Progress, fit: WallFit):
-    """The wall's share of M at the nodes of element e's stencil, w_ie m_e m_e^T, and of the
-    divergence fit (w k k^T, w k n^T, w k u*_e.n); each such node gets a fit (the wall
-    pressure is read from it)."""
+    """The wall's share of M at the nodes of element e's stencil, w_ie m_e m_e^T; each such
+    node gets a fit (the wall pressure is read from it)."""
     step = progress.step
     b, e = wp.tid()
     if progress.status[b] != RUNNING:
@@ -117,9 +107,6 @@ def fit_wall_moments(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
     xe = stroke.wall_x[b, row, e] + place_of(body, b)
     n = stroke.wall_n[b, row, e]
     h = params.h
-    before = (step[b] + stroke.length[b] - 1) % stroke.length[b]
-    un = wp.dot(stroke.wall_v[b, before, e] + wp.vec2d(ZERO, body.v[b])
-                + params.body_force * progress.dt[b], n)
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
         d = xe - x[i]
@@ -129,14 +116,6 @@ def fit_wall_moments(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
             for c in range(r, FIT):
                 wp.atomic_add(fit.m, b, i, packed(r, c), w * m[r] * m[c])
         fit.row[b, i] = 1
-        rr = d / h
-        k = wp.vec4d(n[0] * rr[0], n[0] * rr[1], n[1] * rr[0], n[1] * rr[1])
-        for r in range(4):
-            for c in range(r, 4):
-                wp.atomic_add(fit.div_m, b, i, packed4(r, c), w * k[r] * k[c])
-            wp.atomic_add(fit.div_n, b, i, 2 * r, w * k[r] * n[0])
-            wp.atomic_add(fit.div_n, b, i, 2 * r + 1, w * k[r] * n[1])
-            wp.atomic_add(fit.div_s, b, i, r, w * k[r] * un)
 
 
 @wp.kernel(module=BODY_MODULE)
@@ -220,52 +199,47 @@ def fit_matrix(grid: Grid, presence: Presence, pattern: Pattern, params: BodyPar
 def fit_divergence(grid: Grid, presence: Presence, params: BodyParams, progress: Progress,
                    fit: WallFit, u_star: wp.array2d(dtype=wp.vec2d),
                    div: wp.array2d(dtype=wp.float64), rhs_a: wp.array2d(dtype=wp.float64)):
-    """A fit row's <div u*> from the divergence fit (module docstring), kept in div, and its
-    right side before the wall's share, rho/dt <div u*> (the cut pairs' hydrostatic completion
-    of eq. 9's MPS row does not belong to the fit's)."""
+    """u*'s linear fit at every fit node, G = (sum_j w_ij (u*_j - u*_i) r_j^T) (sum_j w_ij r_j
+    r_j^T)^-1 over its kept real neighbours (r_j = x_j - x_i); at a fit row <div u*> = tr G,
+    kept in div, and its right side before the wall's share, rho/dt <div u*> (the cut pairs'
+    hydrostatic completion of eq. 9's MPS row does not belong to the fit's)."""
     b, i = wp.tid()
     if progress.status[b] != RUNNING:
         return
-    if fit.row[b, i] != 2:
+    if fit.row[b, i] == 0:
         return
     x = grid.x
-    h = params.h
     n_real = presence.active.shape[1]
-    k = wp.mat44d()
-    for r in range(4):
-        for c in range(4):
-            k[r, c] = fit.div_m[b, i, packed4(r, c)]
+    moments = wp.mat22d()
+    sums = wp.mat22d()
     ui = u_star[b, i]
-    rhs = wp.vec4d()
-    for r in range(4):
-        rhs[r] = fit.div_s[b, i, r] - fit.div_n[b, i, 2 * r] * ui[0] \
-            - fit.div_n[b, i, 2 * r + 1] * ui[1]
-    for kk in range(grid.count[i]):
-        j = grid.nbr[i, kk]
-        if pair_kept(presence.cut, b, i, kk) and j < n_real:
+    for k in range(grid.count[i]):
+        j = grid.nbr[i, k]
+        if pair_kept(presence.cut, b, i, k) and j < n_real:
             d = x[j] - x[i]
             w = weight(wp.length(d), grid.re[i])
-            o = d / h
-            du = u_star[b, j] - ui
-            k += wp.mat44d(o[0] * o[0], o[0] * o[1], ZERO, ZERO,
-                           o[0] * o[1], o[1] * o[1], ZERO, ZERO,
-                           ZERO, ZERO, o[0] * o[0], o[0] * o[1],
-                           ZERO, ZERO, o[0] * o[1], o[1] * o[1]) * w
-            rhs += wp.vec4d(o[0] * du[0], o[1] * du[0], o[0] * du[1], o[1] * du[1]) * w
-    g = wp.inverse(k) @ rhs
-    d_fit = (g[0] + g[3]) / h
-    div[b, i] = d_fit
-    rhs_a[b, i] = params.rho / progress.dt[b] * d_fit
+            moments += wp.outer(d, d) * w
+            sums += wp.outer(u_star[b, j] - ui, d) * w
+    g = sums @ wp.inverse(moments)
+    fit.grad_u[b, i, 0] = g[0, 0]
+    fit.grad_u[b, i, 1] = g[0, 1]
+    fit.grad_u[b, i, 2] = g[1, 0]
+    fit.grad_u[b, i, 3] = g[1, 1]
+    if fit.row[b, i] == 2:
+        d_fit = g[0, 0] + g[1, 1]
+        div[b, i] = d_fit
+        rhs_a[b, i] = params.rho / progress.dt[b] * d_fit
 
 
 @wp.kernel(module=BODY_MODULE)
 def fit_source(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
                x: wp.array(dtype=wp.vec2d), re: wp.array(dtype=wp.float64), progress: Progress,
-               fit: WallFit, rhs_a: wp.array2d(dtype=wp.float64),
-               rhs_b: wp.array2d(dtype=wp.float64)):
-    """Element e's Neumann data g_e = dP/dn (``wall_dpdn``, kept in wall.dpdn_a/_b) into the
-    fits of its stencil's nodes (wall_a, wall_b: w m h g) and, at fit rows, into eq. 9's right
-    sides: -beta_ie g_e, beta_ie = w_ie h t_i.m_e."""
+               fit: WallFit, u_star: wp.array2d(dtype=wp.vec2d),
+               rhs_a: wp.array2d(dtype=wp.float64), rhs_b: wp.array2d(dtype=wp.float64)):
+    """Element e's Neumann data g_e = rho/dt (u*_e - W_e).n_e (module docstring; its V-free
+    part and its part per unit V, -rho/dt n_y, kept in wall.dpdn_a/_b) into the fits of its
+    stencil's nodes (wall_a, wall_b: w m h g) and, at fit rows, into eq. 9's right sides:
+    -beta_ie g_e, beta_ie = w_ie h t_i.m_e."""
     step = progress.step
     dt = progress.dt
     b, e = wp.tid()
@@ -274,12 +248,20 @@ def fit_source(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
     row = stroke_row(stroke, step, b, 0)
     if e >= stroke.wall_count[b, row]:
         return
-    wall_dpdn(wall, stroke, body, params, step, dt, b, e, row)
-    ga = wall.dpdn_a[b, e]
-    gb = wall.dpdn_b[b, e]
     xe = stroke.wall_x[b, row, e] + place_of(body, b)
     n = stroke.wall_n[b, row, e]
     h = params.h
+    ue = wp.vec2d(ZERO, ZERO)
+    for s in range(wall.count[b, e]):
+        i = wall.index[b, e, s]
+        d = xe - x[i]
+        grad = wp.mat22d(fit.grad_u[b, i, 0], fit.grad_u[b, i, 1], fit.grad_u[b, i, 2],
+                         fit.grad_u[b, i, 3])
+        ue += (u_star[b, i] + grad @ d) * wall.psi[b, e, s]
+    ga = params.rho / dt[b] * wp.dot(ue - stroke.wall_v[b, row, e], n)
+    gb = -params.rho / dt[b] * n[1]
+    wall.dpdn_a[b, e] = ga
+    wall.dpdn_b[b, e] = gb
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
         d = xe - x[i]
