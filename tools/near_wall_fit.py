@@ -4,6 +4,7 @@ next to the wall as a quadratic least-squares fit that takes the wall's Neumann 
 
     python tools/near_wall_fit.py consistency --grids 50,100,200 [--set key=value ...]
     python tools/near_wall_fit.py added-mass --grids 50,100,200,400 [--offset 0.37] [--set ...]
+    python tools/near_wall_fit.py divergence --grids 50,100 --set method.pressure_rows=fit [...]
 
 ``consistency``: the operators the step uses, on smooth manufactured fields at the water nodes
 within 3 h of the wall (layers 0-1 h and 1-3 h): the cut gradient (eq. 4), the closed one
@@ -23,6 +24,11 @@ elements it sees (weight w(r) ds/h each), the Neumann data on the right side; th
 pressure is each stencil node's fit extrapolated to the element, averaged with the Shepard
 weights (or, a column more, the Shepard average of the nodes' pressures as the code reads
 it). The rest of eq. 9 (the water's MPS rows, the box's ghosts, the border) is the code's.
+
+``divergence``: the struck cylinder of `report coupling`'s divergence case (20 steps of 10 ms)
+with method.pressure_rows = fit: max over the steps of max|div u**| h / U at the fit rows by the
+fit's own divergence (kernels/wall_fit.fit_divergence, the operator eq. 9's right side uses
+there), at the other water nodes by eq. 7, and eq. 7 everywhere (the step record's figure).
 """
 
 import argparse
@@ -33,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
+import warp as wp
 
 from jellywarp import potential
 from jellywarp.reports import coupling_cases as cc
@@ -288,19 +295,56 @@ def added_mass(n: int, sets=(), offset: float = 0.0) -> dict:
                 cut_rows=len(cut_rows))
 
 
+def divergence(n: int, sets=()) -> dict:
+    """The struck cylinder's largest divergence after the projection over 20 steps of 10 ms,
+    in units of U / h: at the fit rows by the fit's divergence, elsewhere by eq. 7."""
+    from jellywarp.kernels import wall_fit as KF
+    batch = cc._cylinder(SCENE, (n, n), 0.01, 30, cc.V0, sets)
+    bodies, work, h = batch.bodies, batch.work, batch.scene.domain.size[0] / n
+    if not bodies.fit_rows:
+        raise SystemExit("divergence needs --set method.pressure_rows=fit")
+    fit_rows = other = record = speed = 0.0
+    div = wp.zeros((1, batch.N), dtype=wp.float64)
+    scratch = wp.zeros((1, batch.N), dtype=wp.float64)
+    for _ in range(20):
+        batch.step()
+        speed = max(speed, abs(float(bodies.body.v.numpy()[0])))
+        wp.launch(KF.fit_divergence, (1, batch.N), [batch.grid, bodies.presence, bodies.params,
+                                                    batch.counters, bodies.fit, work.u_proj,
+                                                    div, scratch])
+        rows = bodies.fit.row.numpy()[0] == 2
+        water = bodies.active.numpy()[0] == 1
+        eq7 = np.abs(work.div_after.numpy()[0])
+        fit_rows = max(fit_rows, np.abs(div.numpy()[0][rows]).max())
+        other = max(other, eq7[water & ~rows].max())
+        record = max(record, eq7[water].max())
+    scale = h / speed
+    return dict(per_diameter=2 * cc.R / h, fit_rows=fit_rows * scale, other=other * scale,
+                record=record * scale)
+
+
 def order(e_coarse, e_fine, n_coarse, n_fine):
     return float(np.log(abs(e_coarse) / abs(e_fine)) / np.log(n_fine / n_coarse))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("consistency", "added-mass"))
+    ap.add_argument("what", choices=("consistency", "added-mass", "divergence"))
     ap.add_argument("--grids", default="50,100,200", help="nodes along the 20 cm box")
     ap.add_argument("--offset", type=float, default=0.0, help="the centre off the box's [h]")
     ap.add_argument("--set", action="append", default=[], help="scene key=value")
     a = ap.parse_args(argv)
     grids = [int(s) for s in a.grids.split(",")]
     print(f"settings: {a.set or 'defaults'}; centre {a.offset} h off the box's")
+    if a.what == "divergence":
+        print("| per D | fit rows (the fit's divergence) | other water nodes (eq. 7) "
+              "| eq. 7 everywhere |")
+        print("| --- | --- | --- | --- |")
+        for n in grids:
+            r = divergence(n, a.set)
+            print(f"| {r['per_diameter']:.1f} | {r['fit_rows']:.4f} | {r['other']:.4f} "
+                  f"| {r['record']:.4f} |", flush=True)
+        return 0
     if a.what == "added-mass":
         print("| per D | code | its matrix here | fit rows | fit rows, P read by Shepard "
               "| cut rows |")

@@ -12,6 +12,8 @@ outside this package (docs/design.md, "The house").
     bell.py        a body's structs and its placement (nodes, cut pairs, wall stencils)
     bell_coupling.py   the implicit coupling and the eqs. 10-12 force
     wall_viscosity.py  the no-slip wall's viscous stress (eq. 5's pairs the body cuts)
+    wall_fit.py    method.pressure_rows = fit: eq. 9's rows, the divergence, the gradient and
+                   the wall pressure beside a body from least-squares fits with the wall's data
     bell_move.py   the particles against the moved body, the body's record
     render.py      the ray tracer
 """
