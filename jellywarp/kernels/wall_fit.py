@@ -12,7 +12,7 @@ Node i's fit, offsets in spacings r = (x - x_i) / h:
 
 over its kept real neighbours j (eq. 2's weight w_ij) and the wall elements e whose stencils
 hold it (m_e = h n_e.grad q at r_e, the basis' normal derivative; w_ie eq. 2's weight at the
-element times ds_e / h; g_e = dP/dn = rho (f - dW/dt).n_e, ``wall_dpdn``). Its Laplacian
+element times ds_e / h; g_e = dP/dn there, below). Its Laplacian
 (c_2 + c_4) / h^2 = sum_j alpha_ij (P_j - P_i) + sum_e beta_ie g_e is exact for quadratic
 fields: alpha goes into eq. 9's matrix (the row keeps its pattern, the node's neighbours),
 beta g onto its right side, P_a's and P_b's parts apart (P = P_a + V P_b). The host prototype
