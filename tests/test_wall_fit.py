@@ -78,10 +78,11 @@ def test_fit_divergence_is_exact_for_a_linear_field():
     u = w.u_star.numpy()
     u[0] = x @ a.T + np.array([0.02, -0.01])
     w.u_star.assign(u)
-    div = wp.zeros((1, n), dtype=wp.float64)
-    rhs = wp.zeros((1, n), dtype=wp.float64)
+    div = wp.zeros((1, n), dtype=wp.float64, device=batch.device)
+    rhs = wp.zeros((1, n), dtype=wp.float64, device=batch.device)
     wp.launch(KF.fit_divergence, (1, n), [batch.grid, bodies.presence, bodies.params,
-                                          batch.counters, bodies.fit, w.u_star, div, rhs])
+                                          batch.counters, bodies.fit, w.u_star, div, rhs],
+              device=batch.device)
     rows = bodies.fit.row.numpy()[0] == 2
     assert rows.sum() > 30
     np.testing.assert_allclose(div.numpy()[0][rows], np.trace(a), rtol=0, atol=1e-12)

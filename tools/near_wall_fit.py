@@ -304,14 +304,14 @@ def divergence(n: int, sets=()) -> dict:
     if not bodies.fit_rows:
         raise SystemExit("divergence needs --set method.pressure_rows=fit")
     fit_rows = other = record = speed = 0.0
-    div = wp.zeros((1, batch.N), dtype=wp.float64)
-    scratch = wp.zeros((1, batch.N), dtype=wp.float64)
+    div = wp.zeros((1, batch.N), dtype=wp.float64, device=batch.device)
+    scratch = wp.zeros((1, batch.N), dtype=wp.float64, device=batch.device)
     for _ in range(20):
         batch.step()
         speed = max(speed, abs(float(bodies.body.v.numpy()[0])))
         wp.launch(KF.fit_divergence, (1, batch.N), [batch.grid, bodies.presence, bodies.params,
                                                     batch.counters, bodies.fit, work.u_proj,
-                                                    div, scratch])
+                                                    div, scratch], device=batch.device)
         rows = bodies.fit.row.numpy()[0] == 2
         water = bodies.active.numpy()[0] == 1
         eq7 = np.abs(work.div_after.numpy()[0])
