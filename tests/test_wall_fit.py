@@ -90,7 +90,11 @@ def test_fit_divergence_is_exact_for_a_linear_field():
 
 @pytest.mark.parametrize("key", ["method.wall_gradient=closed",
                                  "method.wall_interpolation=neumann",
-                                 "method.coupling=penalization"])
+                                 "method.coupling=penalization", "method.remap=mls2_increment"])
 def test_fit_rows_refuse_the_other_wall_treatments(key):
+    """The fit rows read their own wall pressure and take their own divergence and gradient;
+    their projection amplifies a mode by the wall (gain 1.020, as the cut gradient's 1.032),
+    so the increment remap, which only the plain fit's smoothing keeps stable there, is
+    refused with them as with the cut gradient."""
     with pytest.raises(SceneError, match="method.pressure_rows"):
         load_scene(SCENES / "validation" / "cylinder_at_rest.toml", [*FIT, key])

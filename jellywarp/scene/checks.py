@@ -186,9 +186,10 @@ def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment,
     method.projection = reflect and method.pressure_rows = fit can hold: a rigid body the grid
     does not follow, free only when neutrally buoyant and without gravity; the increment remap
-    beside a cut body only with the closed wall gradient and the viscous pairs; the reflection
-    with cut bodies, an implicit drive and no weight to reflect; the fit rows beside a cut
-    body, reading their own wall pressure."""
+    beside a cut body only with the closed wall gradient and the viscous pairs (so not with the
+    fit rows, whose projection amplifies a mode by the wall as the cut gradient's does); the
+    reflection with cut bodies, an implicit drive and no weight to reflect; the fit rows beside
+    a cut body, reading their own wall pressure."""
     m, b = scene.method, scene.body
     if m.projection == "reflect":
         if m.coupling == "penalization" and b:
@@ -202,12 +203,12 @@ def check_coupling(scene: Scene) -> None:
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
     if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
-            and ((m.wall_gradient != "closed" and m.pressure_rows != "fit")
-                 or m.wall_viscosity == "remap")):
+            and (m.wall_gradient != "closed" or m.wall_viscosity == "remap")):
         raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
-                         "method.wall_gradient = \"closed\" or method.pressure_rows = "
-                         "\"fit\" (with the cut gradient the projection amplifies modes by "
-                         "the wall, which only the plain fit's smoothing damps) and method.wall_viscosity = \"pairs\" or "
+                         "method.wall_gradient = \"closed\" (with the cut gradient, or with "
+                         "method.pressure_rows = \"fit\", the projection amplifies modes by "
+                         "the wall, which only the plain fit's smoothing damps) and "
+                         "method.wall_viscosity = \"pairs\" or "
                          "\"extrapolated\" (particles at rest keep their velocity, so only "
                          "the viscous pairs hold the no-slip): docs/validation.md, \"The "
                          "projection beside the wall\"")
