@@ -13,8 +13,8 @@ for spec in $RUNS; do
     for kv in ${keys//,/ }; do sets+=(--set "$kv"); done
     resume=()
     [ -f /tmp/runs/$name/checkpoint.npz ] && resume=(--resume /tmp/runs/$name)
-    timeout ${LIMIT:-500} python3 -m jellywarp run scenes/aurelia.toml --device cuda:0 --set fluid.viscosity=1e-4 \
-        --set time.end=1 --set "domain.resolution=[$n,$n]" --set method.inactive_band=0.01 \
+    timeout ${LIMIT:-500} python3 -m jellywarp run scenes/aurelia.toml --device cuda:0 \
+        --set fluid.viscosity=1e-4 --set time.end=1 --set "domain.resolution=[$n,$n]" --set method.inactive_band=0.01 \
         --set solver.name=umfpack_schur --set method.projection=reflect \
         --set method.wall_viscosity=extrapolated \
         "${sets[@]}" --out /tmp/runs/$name "${resume[@]}" --quiet >> /tmp/runs/$name.log 2>&1 &
