@@ -5,6 +5,7 @@ next to the wall as a quadratic least-squares fit that takes the wall's Neumann 
     python tools/near_wall_fit.py consistency --grids 50,100,200 [--set key=value ...]
     python tools/near_wall_fit.py added-mass --grids 50,100,200,400 [--offset 0.37] [--set ...]
     python tools/near_wall_fit.py divergence --grids 50,100 --set method.pressure_rows=fit [...]
+    python tools/near_wall_fit.py gain --set method.pressure_rows=fit [...]
 
 ``consistency``: the operators the step uses, on smooth manufactured fields at the water nodes
 within 3 h of the wall (layers 0-1 h and 1-3 h): the cut gradient (eq. 4), the closed one
@@ -29,6 +30,10 @@ it). The rest of eq. 9 (the water's MPS rows, the box's ghosts, the border) is t
 with method.pressure_rows = fit: max over the steps of max|div u**| h / U at the fit rows by the
 fit's own divergence (kernels/wall_fit.fit_divergence, the operator eq. 9's right side uses
 there), at the other water nodes by eq. 7, and eq. 7 everywhere (the step record's figure).
+
+``gain``: power iteration of the step's pressure, solve and projection phases (u* -> u**, as
+tests/test_wall_gradient.py does) beside the coasting cylinder (40 x 40, dt = 6.25 ms): the
+largest gain of a projection and the share of its mode within 2 h of the contour.
 """
 
 import argparse
@@ -323,19 +328,57 @@ def divergence(n: int, sets=()) -> dict:
                 record=record * scale)
 
 
+def gain(sets=(), iterations: int = 150) -> tuple:
+    """The projection's largest gain beside the coasting cylinder after ``iterations`` power
+    iterations, and the share of its mode within 2 h of the contour."""
+    batch = cc._cylinder(SCENE, (40, 40), 6.25e-3, 3, cc.V0, sets)
+    batch.advance_to("predictor")
+    w, n = batch.work, batch.N
+    names = [name for name, _ in batch.phases]
+    phases = batch.phases[names.index("pressure"):names.index("projection") + 1]
+    ghosts = batch.phases[names.index("predictor")][1][-1]
+    base = w.u_star.numpy().copy()
+
+    def project(du):
+        u = base.copy()
+        u[0, :n] += du
+        w.u_star.assign(u)
+        ghosts()
+        w.acc.zero_()
+        batch._run(phases)
+        return w.u_proj.numpy()[0, :n].copy()
+
+    water = batch.bodies.active.numpy()[0] == 1
+    near = batch.bodies.distance.numpy()[0] < 2 * 0.2 / 40
+    zero = project(np.zeros((n, 2)))
+    x = np.random.default_rng(1).standard_normal((n, 2))
+    x[~water] = 0
+    x /= np.linalg.norm(x)
+    for _ in range(iterations):
+        y = (project(1e-3 * x) - zero) / 1e-3
+        y[~water] = 0
+        largest = np.linalg.norm(y)
+        x = y / largest
+    return float(largest), float(np.linalg.norm(x[near]) ** 2)
+
+
 def order(e_coarse, e_fine, n_coarse, n_fine):
     return float(np.log(abs(e_coarse) / abs(e_fine)) / np.log(n_fine / n_coarse))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("consistency", "added-mass", "divergence"))
+    ap.add_argument("what", choices=("consistency", "added-mass", "divergence", "gain"))
     ap.add_argument("--grids", default="50,100,200", help="nodes along the 20 cm box")
     ap.add_argument("--offset", type=float, default=0.0, help="the centre off the box's [h]")
     ap.add_argument("--set", action="append", default=[], help="scene key=value")
     a = ap.parse_args(argv)
     grids = [int(s) for s in a.grids.split(",")]
     print(f"settings: {a.set or 'defaults'}; centre {a.offset} h off the box's")
+    if a.what == "gain":
+        largest, share = gain(a.set)
+        print(f"largest gain of a projection {largest:.5f}; its mode within 2 h: {share:.2f}")
+        return 0
     if a.what == "divergence":
         print("| per D | fit rows (the fit's divergence) | other water nodes (eq. 7) "
               "| eq. 7 everywhere |")
