@@ -79,8 +79,9 @@ class Method:
                               "cut (eq. 5 over the kept pairs, the wall's flux on the right "
                               "side through the Shepard stencils) or fit (the Laplacian of a "
                               "weighted least-squares quadratic through the kept neighbours and "
-                              "the wall's dP/dn = rho (f - dW/dt).n, the wall pressure read from "
-                              "the same fits at the wall)", choices=("cut", "fit"))
+                              "the wall's dP/dn = rho/dt (u* - W).n, the divergence and eq. 8's "
+                              "gradient there and the wall pressure from fits too; not with the "
+                              "increment remap)", choices=("cut", "fit"))
     body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
                           "samples of the wall's velocity) or slip (no samples: only the normal "
                           "velocity is held, by the pressure's wall flux)",
