@@ -257,14 +257,15 @@ class Bells:
         """The wall pressure force of P_a and P_b (or the water's reaction), the implicit body
         velocity it gives, and the wall pressure's x force at that velocity."""
         B, N, s, w = batch.B, batch.N, batch.state, batch.work
-        out = [batch.kernel(KC.wall_pressure_force, (B, self.mw),
-                            [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count, self.body,
-                             self.params, s.status, w.acc])]
         if self.fit_rows:
             out = [batch.kernel(KF.fit_wall_pressure, (B, self.mw),
                                 [batch.grid, self.presence, self.wall, self.fit, w.sol_a,
                                  w.sol_b, self.stroke, self.body, self.params, batch.counters,
                                  w.acc])]
+        else:
+            out = [batch.kernel(KC.wall_pressure_force, (B, self.mw),
+                                [self.wall, w.sol_a, w.sol_b, self.stroke, s.step_count,
+                                 self.body, self.params, s.status, w.acc])]
         if self.any_reaction:
             out.append(batch.kernel(KC.reaction_force, (B, N),
                                     [batch.grid, self.presence, w.sol_a, w.sol_b, self.params,

@@ -110,6 +110,20 @@ def wall_gradient(wall: Wall, p: wp.array2d(dtype=wp.float64), stroke: Stroke,
         wp.atomic_add(u_new, b, i, push * (wall.psi[b, e, s] * jump))
 
 
+@wp.func
+def push_wall_pressure(wall: Wall, stroke: Stroke, body: Body, acc: wp.array2d(dtype=wp.float64),
+                       b: int, e: int, row: int, pa: wp.float64, pb: wp.float64):
+    """Element e's P_a and P_b [Pa] kept in the wall, and their y force -P_e n_y ds_e [N/m]
+    summed over creature b's wall (unless its force is the water's reaction)."""
+    wall.p_a[b, e] = pa
+    wall.p_b[b, e] = pb
+    if body.reaction[b] == 1:
+        return
+    lift = -stroke.wall_n[b, row, e][1] * stroke.wall_ds[b, row, e]
+    wp.atomic_add(acc, b, ACC_FORCE_A, pa * lift)
+    wp.atomic_add(acc, b, ACC_FORCE_B, pb * lift)
+
+
 @wp.kernel(module=BODY_MODULE)
 def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
                         p_b: wp.array2d(dtype=wp.float64), stroke: Stroke,
@@ -141,13 +155,7 @@ def wall_pressure_force(wall: Wall, p_a: wp.array2d(dtype=wp.float64),
     if params.wall_pressure == 2:
         pa -= wall.offset[b, e] * wall.dpdn_a[b, e]
         pb -= wall.offset[b, e] * wall.dpdn_b[b, e]
-    wall.p_a[b, e] = pa
-    wall.p_b[b, e] = pb
-    if body.reaction[b] == 1:
-        return
-    lift = -stroke.wall_n[b, row, e][1] * stroke.wall_ds[b, row, e]
-    wp.atomic_add(acc, b, ACC_FORCE_A, pa * lift)
-    wp.atomic_add(acc, b, ACC_FORCE_B, pb * lift)
+    push_wall_pressure(wall, stroke, body, acc, b, e, row, pa, pb)
 
 
 @wp.kernel(module=BODY_MODULE)

@@ -30,8 +30,9 @@ new velocity V (P = P_a + V P_b)."""
 import warp as wp
 
 from .bell import Body, BodyParams, Stroke, Wall, place_of, stroke_row
+from .bell_coupling import push_wall_pressure
 from .fluid import flag
-from .layout import ACC_FORCE_A, ACC_FORCE_B, BODY_MODULE, FAULT_STENCIL, HALF, RUNNING, ZERO
+from .layout import BODY_MODULE, FAULT_STENCIL, HALF, RUNNING, ZERO
 from .operators import is_active, pair_kept, weight
 from .structs import Grid, Pattern, Presence, Progress
 
@@ -74,6 +75,12 @@ def normal_basis(n: wp.vec2d, r: wp.vec2d) -> vec5d:
 
 
 @wp.func
+def wall_weight(d: wp.vec2d, re: wp.float64, ds: wp.float64, h: wp.float64) -> wp.float64:
+    """w_ie: eq. 2's weight of a wall element d [m] from the node, times its length ds / h."""
+    return weight(wp.length(d), re) * ds / h
+
+
+@wp.func
 def load(fit: WallFit, b: int, i: int) -> mat55d:
     a = mat55d()
     for r in range(FIT):
@@ -110,7 +117,7 @@ def fit_wall_moments(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
         d = xe - x[i]
-        w = weight(wp.length(d), re[i]) * stroke.wall_ds[b, row, e] / h
+        w = wall_weight(d, re[i], stroke.wall_ds[b, row, e], h)
         m = normal_basis(n, d / h)
         for r in range(FIT):
             for c in range(r, FIT):
@@ -265,7 +272,7 @@ def fit_source(wall: Wall, stroke: Stroke, body: Body, params: BodyParams,
     for s in range(wall.count[b, e]):
         i = wall.index[b, e, s]
         d = xe - x[i]
-        w = weight(wp.length(d), re[i]) * stroke.wall_ds[b, row, e] / h
+        w = wall_weight(d, re[i], stroke.wall_ds[b, row, e], h)
         m = normal_basis(n, d / h) * (w * h)
         for r in range(FIT):
             wp.atomic_add(fit.wall_a, b, i, r, m[r] * ga)
@@ -317,13 +324,7 @@ def fit_wall_pressure(grid: Grid, presence: Presence, wall: Wall, fit: WallFit,
         r = (xe - grid.x[i]) / h
         pa += wall.psi[b, e, s] * fit_at(grid, presence, fit, p_a, fit.wall_a, h, b, i, r)
         pb += wall.psi[b, e, s] * fit_at(grid, presence, fit, p_b, fit.wall_b, h, b, i, r)
-    wall.p_a[b, e] = pa
-    wall.p_b[b, e] = pb
-    if body.reaction[b] == 1:
-        return
-    lift = -stroke.wall_n[b, row, e][1] * stroke.wall_ds[b, row, e]
-    wp.atomic_add(acc, b, ACC_FORCE_A, pa * lift)
-    wp.atomic_add(acc, b, ACC_FORCE_B, pb * lift)
+    push_wall_pressure(wall, stroke, body, acc, b, e, row, pa, pb)
 
 
 @wp.kernel(module=BODY_MODULE)
