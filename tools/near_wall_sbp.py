@@ -1,0 +1,421 @@
+"""A host prototype of a projection beside the wall that is consistent and a contraction at once:
+a gradient with the summation-by-parts property on the cut lattice, and the divergence its
+adjoint (issue 18, item 2).
+
+    python tools/near_wall_sbp.py check --grids 50,100,200 [--offset 0.37]
+    python tools/near_wall_sbp.py added-mass --grids 50,100,200,400 [--offset 0.37] [--stab C]
+
+The cylinder of the coupling cases (D = 5 cm) in the walled 20 cm box, nodes at the cell
+centres of an n x n lattice, the water the nodes outside the cylinder. With V_i a node's volume
+(its cell's water fraction, corrected so that sum V {1, x, y} is exact), the gradient is
+G = V^-1 Q with
+
+    Q = S + B / 2,   S antisymmetric on the pairs closer than r_e = 2.1 h that the body does
+                     not cut,   B = E^T W N E,
+
+E the linear least-squares extrapolation of the nodes to the walls' Gauss points (two on every
+straight panel of the cylinder's polygon and of the box), W their weights and N their normals
+out of the water. S starts from eq. 4's pair weights (h^2 2 w(r) r / (n0 r^2)) and takes the
+smallest correction (weighted by w) for which G is exact on 1, x and y at every node. Then
+
+    D u = -V^-1 (Q_x^T u_x + Q_y^T u_y) + V^-1 E^T W (n . u_wall)
+
+is exact on linear fields too (it is G . u plus a penalty on E u - u_wall), and the water's
+momentum changes by exactly the pressure force on the walls: sum V G p = sum_q w n (E p)_q.
+Pressure: K phi = -(V D u*) with K = Q_x^T V^-1 Q_x + Q_y^T V^-1 Q_y + C R^T Omega R, the last
+term penalising p_j - p_i - r.(G_i p + G_j p)/2 on the pairs of nodes farther than 3 h from every
+wall (the collocated lattice's checkerboard); u** = u* - G phi. Since K >= D G's part, the
+projection's gain is at most 1 in the water's energy, and beside the wall, where the penalty
+does not reach, D u** = 0 exactly.
+
+``check``: the identities to round-off, the gradient's and divergence's error on smooth fields
+within 1 h and 1-3 h of the cylinder, the largest gain of the projection (power iteration in
+the V-norm) and the divergence after projecting a random field at the nodes within 2 h.
+``added-mass``: the cylinder given a unit velocity from rest in one step: m_a = rho d^T K^-1 d
+(d = E^T W n_y on the cylinder), against the panel method's for the same box and centre.
+"""
+
+import argparse
+import sys
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+from jellywarp import potential
+
+BOX, R, RHO = 0.2, 0.025, 1000.0
+GAUSS = 0.5 * (1 + np.array([-1, 1]) / np.sqrt(3))       # two Gauss points on [0, 1]
+
+
+def eq2(r, re):
+    """Eq. 2's weight, dimensionless."""
+    s = 2.0 * np.asarray(r) / re
+    return np.where(s < 1, 2 - s * s, np.where(s < 2, (s - 2) ** 2, 0.0))
+
+
+class Lattice:
+    """The water nodes around the cylinder, their volumes, the walls' Gauss points and the
+    extrapolation E to them."""
+
+    def __init__(self, n, offset=0.0):
+        h = self.h = BOX / n
+        self.centre = np.array([BOX / 2 + offset * h, BOX / 2 + 0.613 * offset * h])
+        sides = int(np.ceil(8 * 2 * np.pi * R / h))
+        self.poly = potential.polygon_circle(R, sides, self.centre)
+        self.inradius = R * np.cos(np.pi / sides)
+        ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        allx = np.stack([(ix.ravel() + 0.5) * h, (iy.ravel() + 0.5) * h], 1)
+        rad = np.linalg.norm(allx - self.centre, axis=1)
+        water = rad > R
+        self.lattice = np.stack([ix.ravel(), iy.ravel()], 1)[water]
+        self.x = allx[water]
+        self.index = -np.ones(n * n, int)
+        self.index[np.where(water)[0]] = np.arange(water.sum())
+        self.n, self.N = n, int(water.sum())
+        self.wall_distance = np.minimum(np.linalg.norm(self.x - self.centre, axis=1) - R,
+                                        np.minimum(self.x, BOX - self.x).min(1))
+        self.volumes(allx, rad)
+        self.gauss_points()
+        self.extrapolation()
+
+    def inside(self, p):
+        """Whether points p lie inside the polygon (its inscribed circle is close enough
+        here: the polygon has 8 sides per spacing)."""
+        return np.linalg.norm(p - self.centre, axis=-1) < R
+
+    def volumes(self, allx, rad):
+        """Each cell's water fraction (10 x 10 samples) times h^2; a cut cell whose node is in
+        the body gives its water to the nearest water node; then the three moments made exact
+        by a correction on the cut cells."""
+        h, n = self.h, self.n
+        V = np.full(len(allx), h * h)
+        cut = np.where(np.abs(rad - R) < h)[0]
+        s = (np.arange(10) + 0.5) / 10 - 0.5
+        sub = np.stack(np.meshgrid(s, s, indexing="ij"), -1).reshape(-1, 2) * h
+        frac = (~self.inside(allx[cut, None, :] + sub[None])).mean(1)
+        V[cut] = frac * h * h
+        V[rad <= R] = np.where(np.isin(np.where(rad <= R)[0], cut), V[rad <= R], 0.0)
+        vol = V[self.index >= 0].copy()
+        for c in cut[rad[cut] <= R]:
+            if V[c] > 0:
+                near = np.argmin(np.linalg.norm(self.x - allx[c], axis=1))
+                vol[near] += V[c]
+        # exact moments of the polygonal water: box minus polygon
+        a = self.poly
+        b = np.roll(a, -1, 0)
+        cross = a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]
+        area = 0.5 * cross.sum()
+        cx = ((a[:, 0] + b[:, 0]) * cross).sum() / (6 * area)
+        cy = ((a[:, 1] + b[:, 1]) * cross).sum() / (6 * area)
+        target = np.array([BOX ** 2 - area, BOX ** 3 / 2 - area * cx, BOX ** 3 / 2 - area * cy])
+        near = np.where(np.linalg.norm(self.x - self.centre, axis=1) < R + h)[0]
+        basis = np.stack([np.ones(len(near)), (self.x[near] - self.centre).T[0] / R,
+                          (self.x[near] - self.centre).T[1] / R], 1) * vol[near, None]
+        moments = np.stack([np.ones(self.N), self.x[:, 0], self.x[:, 1]], 1)
+        alpha = np.linalg.solve(moments[near].T @ basis, target - moments.T @ vol)
+        vol[near] += basis @ alpha
+        self.V = vol
+        self.correction = float(np.abs(basis @ alpha).max() / (h * h))
+        assert vol.min() > 0, "a node's volume came out negative"
+
+    def gauss_points(self):
+        """Two Gauss points on each panel of the cylinder's polygon, normals into the body."""
+        a = self.poly
+        b = np.roll(a, -1, 0)
+        t = b - a
+        ds = np.linalg.norm(t, axis=1)
+        normal = np.stack([-t[:, 1], t[:, 0]], 1) / ds[:, None]      # ccw polygon: inward
+        q = [a[:, None] + GAUSS[None, :, None] * t[:, None]]
+        w, nn = [np.repeat(ds / 2, 2)], [np.repeat(normal, 2, 0)]
+        self.q = np.vstack([x.reshape(-1, 2) for x in q])
+        self.w, self.nq = np.concatenate(w), np.vstack(nn)
+
+    def visible(self, a, b):
+        """Whether the segments a-b miss the polygon's inscribed circle."""
+        d = b - a
+        t = np.clip(((self.centre - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-300), 0, 1)
+        closest = a + t[..., None] * d
+        return np.linalg.norm(closest - self.centre, axis=-1) >= self.inradius * (1 - 1e-12)
+
+    def extrapolation(self, radius=3.0):
+        """E (Q x N): each Gauss point's value from the quadratic weighted least-squares fit
+        through the visible water nodes within ``radius`` h."""
+        h, n = self.h, self.n
+        base = np.floor(self.q / h - 0.5).astype(int)
+        k = np.arange(-3, 5)
+        cand = base[:, None, None, :] + np.stack(np.meshgrid(k, k, indexing="ij"), -1)[None]
+        cand = cand.reshape(len(self.q), -1, 2)
+        ok = (cand >= 0).all(-1) & (cand < n).all(-1)
+        flat = np.where(ok, cand[..., 0] * n + cand[..., 1], 0)
+        node = np.where(ok, self.index[flat], -1)
+        xj = self.x[np.maximum(node, 0)]
+        r = (xj - self.q[:, None]) / h
+        wgt = np.where((node >= 0) & self.visible(self.q[:, None], xj),
+                       eq2(np.linalg.norm(r, axis=-1), radius), 0.0)
+        P = np.stack([np.ones(r.shape[:2]), r[..., 0], r[..., 1], r[..., 0] ** 2,
+                      r[..., 0] * r[..., 1], r[..., 1] ** 2], -1)
+        M = np.einsum("qk,qka,qkb->qab", wgt, P, P)
+        coef = np.linalg.solve(M, np.eye(6)[None, :, :1].repeat(len(M), 0))[..., 0]
+        e = np.einsum("qa,qka,qk->qk", coef, P, wgt)
+        rows = np.repeat(np.arange(len(self.q)), e.shape[1])
+        self.E = sp.csr_matrix((e.ravel(), (rows, np.maximum(node, 0).ravel())),
+                               shape=(len(self.q), self.N))
+        self.E.eliminate_zeros()
+
+
+def pairs(g: Lattice, re=2.1, reach=2.1):
+    """The uncut pairs (i, j) of water nodes closer than re h, each once, with their offsets
+    x_j - x_i; and the box's mirror ghosts (i, the real node a ghost copies, offset): the box's
+    walls fold the lattice as the code's ghosts do (P even across them)."""
+    I, J, Gi, Gj, Go = [], [], [], [], []
+    n = g.n
+    for dx in range(-3, 4):
+        for dy in range(-3, 4):
+            if (dx, dy) == (0, 0) or dx * dx + dy * dy >= max(re, reach) ** 2:
+                continue
+            tgt = g.lattice + [dx, dy]
+            inside = (tgt >= 0).all(1) & (tgt < n).all(1)
+            mirror = np.where(tgt < 0, -1 - tgt, np.where(tgt >= n, 2 * n - 1 - tgt, tgt))
+            j = g.index[mirror[:, 0] * n + mirror[:, 1]]
+            if (dx, dy) > (0, 0):
+                i = np.where(inside & (j >= 0))[0]
+                vis = g.visible(g.x[i], g.x[j[i]])
+                I.append(i[vis])
+                J.append(j[i][vis])
+            if dx * dx + dy * dy >= re * re:
+                continue
+            i = np.where(~inside)[0]
+            Gi.append(i)
+            Gj.append(j[i])
+            Go.append(np.tile([dx * g.h, dy * g.h], (len(i), 1)))
+    I, J = np.concatenate(I), np.concatenate(J)
+    ghosts = np.concatenate(Gi), np.concatenate(Gj), np.vstack(Go)
+    return I, J, g.x[J] - g.x[I], ghosts
+
+
+def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
+    """Rows 3 slot + m of the constraints, a column per pair: values_i at its first node's rows,
+    values_j at its second's."""
+    k = np.arange(len(C_i))
+    return sp.csr_matrix((np.concatenate([values_i, values_j]).ravel(),
+                          (np.concatenate([3 * slot[C_i][:, None] + np.arange(3),
+                                           3 * slot[C_j][:, None] + np.arange(3)]).ravel(),
+                           np.repeat(np.concatenate([k, k]), 3))), shape=shape)
+
+
+def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
+    """Q_x, Q_y and the volumes V with Q + Q^T = E^T W N E beside the cylinder and
+    Q {1, x, y} = V {0, e} at every node within ``band`` h of it (the box's walls are mirror
+    folds, as in the code); of those, the one closest to exact on quadratics (the rows' second
+    moments in the V^-1 norm), plus mu times the pair weights' change (weighted by 1 / w) and
+    nu times the volumes' change from the cells' water fractions (in h^2)."""
+    I, J, r, (gi, gj, go) = pairs(g, re, reach)
+    h = g.h
+    d = np.linalg.norm(r, axis=1)
+    w = eq2(d, re * h)                              # zero for pairs beyond r_e
+    w_free = eq2(d, reach * h)
+    n0 = eq2(np.linalg.norm([[1, 0], [1, 1], [2, 0]], axis=1), re).dot([4, 4, 4])
+    xi = (g.x - g.centre) / h                       # coordinates in spacings
+    X = np.stack([np.ones(g.N), xi[:, 0], xi[:, 1]], 1)
+    near = np.linalg.norm(g.x - g.centre, axis=1) - R < band * h
+    free = near[I] & near[J]
+    if reach > re:                                  # the farther pairs only beside the body
+        keep = free | (d < re * h)
+        I, J, r, d, w, w_free, free = (v[keep] for v in (I, J, r, d, w, w_free, free))
+    rows_c = np.where(near)[0]
+    nb = len(rows_c)
+    slot = -np.ones(g.N, int)
+    slot[rows_c] = np.arange(nb)
+    fi, fj = I[free], J[free]
+    nf, shape = len(fi), (3 * nb, len(fi))
+    rho = r[free] / h
+    m2 = np.stack([rho[:, 0] ** 2, rho[:, 0] * rho[:, 1], rho[:, 1] ** 2], 1)
+    C = pair_matrix(fi, fj, X[fj], -X[fi], slot, shape)
+    C2 = pair_matrix(fi, fj, m2, -m2, slot, shape)
+    v0 = g.V[rows_c] / (h * h)
+    w2 = sp.diags(np.repeat(1 / v0, 3))
+    H1 = (C2.T @ w2 @ C2 + mu * sp.diags(1 / w_free[free]))
+    # unknowns [delta_x, delta_y, v]; constraints C delta_a - v e_a = b_a
+    ev = [sp.csr_matrix((-np.ones(nb), (3 * np.arange(nb) + 1 + a, np.arange(nb))),
+                        shape=(3 * nb, nb)) for a in range(2)]
+    Hfull = sp.block_diag([H1, H1, nu * sp.identity(nb)])
+    Cfull = sp.bmat([[C, None, ev[0]], [None, C, ev[1]]])
+    eps = 1e-12
+    kkt = sp.bmat([[Hfull, Cfull.T], [Cfull, -eps * sp.identity(6 * nb)]], format="csc")
+    lu = spl.splu(kkt)
+    dg = np.linalg.norm(go, axis=1)
+    sq = np.stack([xi[:, 0] ** 2, xi[:, 0] * xi[:, 1], xi[:, 1] ** 2], 1)
+    base, grad_rhs, b = [], [], []
+    for a in range(2):
+        s0 = 2 * h * w * r[:, a] / (n0 * d * d)      # eq. 4's pair weight; Q in units of h
+        ghost = 2 * h * eq2(dg, re * h) * go[:, a] / (n0 * dg * dg)
+        fixed = sp.csr_matrix((np.concatenate([s0 * ~free, -s0 * ~free, ghost]),
+                               (np.concatenate([I, J, gi]), np.concatenate([J, I, gj]))),
+                              shape=(g.N, g.N)) + 0.5 * (g.E.T @ sp.diags(g.w * g.nq[:, a])
+                                                         @ g.E) / h
+        base.append((s0, fixed))
+        b.append(-(fixed @ X)[rows_c].ravel())
+        # the rows' second moments about their own node: sum_j Q_ij (xi_j - xi_i)^2 etc.
+        q1, qx = fixed @ np.ones(g.N), fixed @ xi
+        moment = (fixed @ sq - np.stack([2 * xi[:, 0] * qx[:, 0], xi[:, 0] * qx[:, 1]
+                                         + xi[:, 1] * qx[:, 0], 2 * xi[:, 1] * qx[:, 1]], 1)
+                  + sq * q1[:, None])[rows_c].ravel()
+        grad_rhs.append(-(C2.T @ (w2 @ moment)) + mu * s0[free] / w_free[free])
+    rhs = np.concatenate(grad_rhs + [nu * v0] + b)
+    sol = np.zeros_like(rhs)
+    n_un = 2 * nf + nb
+    for _ in range(10):
+        sol += lu.solve(rhs - kkt @ sol - np.concatenate([np.zeros(n_un), eps * sol[n_un:]]))
+    info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
+                pairs=(I, J, r, w))
+    V = g.V.copy()
+    V[rows_c] = sol[2 * nf:n_un] * h * h
+    info["volume_change"] = float(np.abs(V - g.V).max() / (h * h))
+    info["smallest_volume"] = float(V.min() / (h * h))
+    out = []
+    for a in range(2):
+        s0, fixed = base[a]
+        s = np.where(free, 0.0, s0)
+        s[free] = sol[a * nf:(a + 1) * nf]
+        info[f"largest_weight_{a}"] = float(np.abs(s).max() / np.abs(s0).max())
+        pair = sp.csr_matrix((np.concatenate([s * free, -s * free]),
+                              (np.concatenate([I, J]), np.concatenate([J, I]))),
+                             shape=(g.N, g.N))
+        out.append(((fixed + pair) * h).tocsr())
+    g.V = V
+    return out[0], out[1], info
+
+
+class Projection:
+    """G, D, K and the solve for one lattice."""
+
+    def __init__(self, g: Lattice, stab=1.0, reach=5.0):
+        self.g = g
+        self.Qx, self.Qy, self.info = sbp_gradient(g)
+        iv = sp.diags(1 / g.V)
+        self.Gx, self.Gy = (iv @ self.Qx).tocsr(), (iv @ self.Qy).tocsr()
+        A = self.Qx.T @ iv @ self.Qx + self.Qy.T @ iv @ self.Qy
+        I, J, r, w = self.info["pairs"]
+        far = (g.wall_distance[I] > reach * g.h) & (g.wall_distance[J] > reach * g.h)
+        I, J, r, w = I[far], J[far], r[far], w[far]
+        m = len(I)
+        jump = sp.csr_matrix((np.concatenate([-np.ones(m), np.ones(m)]),
+                              (np.tile(np.arange(m), 2), np.concatenate([I, J]))),
+                             shape=(m, g.N))
+        half = sp.csr_matrix((np.ones(2 * m) * 0.5, (np.tile(np.arange(m), 2),
+                                                      np.concatenate([I, J]))), shape=(m, g.N))
+        Rm = jump - sp.diags(r[:, 0]) @ half @ self.Gx - sp.diags(r[:, 1]) @ half @ self.Gy
+        self.K = (A + stab * Rm.T @ sp.diags(w / w.sum() * g.N) @ Rm).tocsc()
+        self.A = A.tocsc()
+        pinned = self.K.tolil()          # K's null space is the constants: pin node 0
+        pinned[0, :] = 0
+        pinned[0, 0] = 1.0
+        self.lu = spl.splu(pinned.tocsc())
+
+    def div_h(self, u):
+        """The homogeneous part V D u = -(Q_x^T u_x + Q_y^T u_y)."""
+        return -(self.Qx.T @ u[:, 0] + self.Qy.T @ u[:, 1])
+
+    def wall_flux(self, u_wall):
+        """The data part V D u: E^T W (n . u_wall)."""
+        return self.g.E.T @ (self.g.w * (self.g.nq * u_wall).sum(1))
+
+    def solve(self, rhs):
+        b = rhs.copy()
+        b[0] = 0.0
+        phi = self.lu.solve(b)
+        return phi - (self.g.V @ phi) / self.g.V.sum()
+
+    def project(self, u, u_wall):
+        phi = self.solve(-(self.div_h(u) + self.wall_flux(u_wall)))
+        return u - np.stack([self.Gx @ phi, self.Gy @ phi], 1), phi
+
+
+def field_errors(g: Lattice, P: Projection):
+    k = 2 * np.pi / 0.08
+
+    def p_of(z):
+        return np.sin(k * z[..., 0] + 0.3) * np.cos(0.7 * k * z[..., 1] - 0.2)
+
+    def grad_p(z):
+        a, b = k * z[..., 0] + 0.3, 0.7 * k * z[..., 1] - 0.2
+        return np.stack([k * np.cos(a) * np.cos(b), -0.7 * k * np.sin(a) * np.sin(b)], -1)
+
+    def u_of(z):
+        return np.stack([np.sin(k * z[..., 0]) * np.cos(0.8 * k * z[..., 1]),
+                         np.cos(0.6 * k * z[..., 0] + 0.1) * np.sin(k * z[..., 1])], -1)
+
+    def div_of(z):
+        return (k * np.cos(k * z[..., 0]) * np.cos(0.8 * k * z[..., 1])
+                + k * np.cos(0.6 * k * z[..., 0] + 0.1) * np.cos(k * z[..., 1]))
+
+    x = g.x
+    p = p_of(x)
+    gp = np.stack([P.Gx @ p, P.Gy @ p], 1)
+    du = (P.div_h(u_of(x)) + P.wall_flux(u_of(g.q))) / g.V
+    lap = -1.49 * k * k * p
+    Lp = -(P.A @ p - P.wall_flux(grad_p(g.q))) / g.V        # D G p with the exact Neumann data
+    dist = np.linalg.norm(x - g.centre, axis=1) - R
+    out = {}
+    for lo, hi in ((0, 1), (1, 3)):
+        m = (dist >= lo * g.h) & (dist < hi * g.h)
+        out[f"gradient {lo}-{hi} h"] = np.linalg.norm(gp - grad_p(x), axis=1)[m].max() / k
+        out[f"divergence {lo}-{hi} h"] = np.abs(du - div_of(x))[m].max() / (2 * k)
+        out[f"D G Laplacian {lo}-{hi} h"] = np.abs(Lp - lap)[m].max() / (1.49 * k * k)
+    return out
+
+
+def gain(g: Lattice, P: Projection, iterations=200):
+    """The projection's largest gain in the V-norm (power iteration), and the largest
+    divergence left at the nodes within 2 h of the cylinder by projecting a random field."""
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((g.N, 2))
+    sq = np.sqrt(g.V)[:, None]
+    zero = np.zeros_like(g.q)
+    largest = 0.0
+    for _ in range(iterations):
+        u = u / np.linalg.norm(u * sq)
+        v, _ = P.project(u, zero)
+        largest = np.linalg.norm(v * sq)
+        u = v
+    v, _ = P.project(rng.standard_normal((g.N, 2)), zero)
+    dist = np.linalg.norm(g.x - g.centre, axis=1) - R
+    div = (P.div_h(v) / g.V)
+    return largest, float(np.abs(div[dist < 2 * g.h]).max() * g.h), float(np.abs(div).max() * g.h)
+
+
+def added_mass(g: Lattice, P: Projection):
+    d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
+    phi = P.solve(-d)
+    m_a = -RHO * (g.w * g.nq[:, 1] * (g.E @ phi)).sum()
+    box = potential.polygon_box((0, 0), (BOX, BOX), 256)
+    reference = potential.added_mass(g.poly[::max(1, len(g.poly) // 512)], box, RHO)
+    return m_a / reference - 1.0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("what", choices=("check", "added-mass"))
+    ap.add_argument("--grids", default="50,100,200")
+    ap.add_argument("--offset", type=float, default=0.0)
+    ap.add_argument("--stab", type=float, default=1.0)
+    a = ap.parse_args(argv)
+    prev = None
+    for n in (int(s) for s in a.grids.split(",")):
+        g = Lattice(n, a.offset)
+        P = Projection(g, a.stab)
+        row = {"per D": 2 * R / g.h, "volume corr": g.correction,
+               "SBP residual": P.info["residual"], "largest weight": P.info["largest_weight_0"], "smallest V": P.info["smallest_volume"]}
+        if a.what == "check":
+            row.update(field_errors(g, P))
+            row["gain"], row["div 2h (h/U)"], row["div all"] = gain(g, P)
+        else:
+            row["added mass"] = added_mass(g, P)
+        print(" | ".join(f"{k} {v:.6g}" for k, v in row.items()), flush=True)
+        prev = row
+    return 0 if prev else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
