@@ -58,18 +58,26 @@ class Lattice:
     """The water nodes around the cylinder, their volumes, the walls' Gauss points and the
     extrapolation E to them."""
 
-    def __init__(self, n, offset=0.0):
+    def __init__(self, n, centre, polygon=None, water=None):
+        """n x n nodes at the cell centres (x index fastest, as jellywarp.domain orders them);
+        the cylinder of radius R at ``centre`` as ``polygon`` (ccw; default 8 sides a spacing);
+        ``water`` (n * n,) bool, default the nodes outside the circle."""
         h = self.h = BOX / n
-        self.centre = np.array([BOX / 2 + offset * h, BOX / 2 + 0.613 * offset * h])
-        sides = int(np.ceil(8 * 2 * np.pi * R / h))
-        self.poly = potential.polygon_circle(R, sides, self.centre)
-        self.inradius = R * np.cos(np.pi / sides)
-        ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        self.centre = np.asarray(centre, dtype=float)
+        if polygon is None:
+            polygon = potential.polygon_circle(R, int(np.ceil(8 * 2 * np.pi * R / h)), centre)
+        self.poly = polygon
+        edge = np.roll(polygon, -1, 0) - polygon
+        lever = self.centre - polygon
+        self.inradius = float(np.min(np.abs(edge[:, 0] * lever[:, 1] - edge[:, 1] * lever[:, 0])
+                                     / np.linalg.norm(edge, axis=1)))
+        ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="xy")
         allx = np.stack([(ix.ravel() + 0.5) * h, (iy.ravel() + 0.5) * h], 1)
         rad = np.linalg.norm(allx - self.centre, axis=1)
-        water = rad > R
+        water = rad > R if water is None else np.asarray(water, dtype=bool)
         self.lattice = np.stack([ix.ravel(), iy.ravel()], 1)[water]
         self.x = allx[water]
+        self.water = water
         self.index = -np.ones(n * n, int)
         self.index[np.where(water)[0]] = np.arange(water.sum())
         self.n, self.N = n, int(water.sum())
@@ -78,6 +86,13 @@ class Lattice:
         self.volumes(allx, rad)
         self.gauss_points()
         self.extrapolation()
+
+    @classmethod
+    def at_offset(cls, n, offset=0.0):
+        """The cylinder at the box's centre moved ``offset`` spacings along x and 0.613 of
+        that along y."""
+        h = BOX / n
+        return cls(n, (BOX / 2 + offset * h, BOX / 2 + 0.613 * offset * h))
 
     def inside(self, p):
         """Whether points p lie inside the polygon (its inscribed circle is close enough
@@ -95,12 +110,10 @@ class Lattice:
         sub = np.stack(np.meshgrid(s, s, indexing="ij"), -1).reshape(-1, 2) * h
         frac = (~self.inside(allx[cut, None, :] + sub[None])).mean(1)
         V[cut] = frac * h * h
-        V[rad <= R] = np.where(np.isin(np.where(rad <= R)[0], cut), V[rad <= R], 0.0)
-        vol = V[self.index >= 0].copy()
-        for c in cut[rad[cut] <= R]:
-            if V[c] > 0:
-                near = np.argmin(np.linalg.norm(self.x - allx[c], axis=1))
-                vol[near] += V[c]
+        V[~self.water & ~np.isin(np.arange(len(allx)), cut)] = 0.0
+        vol = V[self.water].copy()
+        for c in np.where(~self.water & (V > 0))[0]:     # a dry node's water to its nearest
+            vol[np.argmin(np.linalg.norm(self.x - allx[c], axis=1))] += V[c]
         # exact moments of the polygonal water: box minus polygon
         a = self.poly
         b = np.roll(a, -1, 0)
@@ -138,26 +151,35 @@ class Lattice:
         closest = a + t[..., None] * d
         return np.linalg.norm(closest - self.centre, axis=-1) >= self.inradius * (1 - 1e-12)
 
-    def extrapolation(self, radius=3.0):
+    def extrapolation(self, radii=(3.0, 4.0, 5.0)):
         """E (Q x N): each Gauss point's value from the quadratic weighted least-squares fit
-        through the visible water nodes within ``radius`` h."""
+        through the visible water nodes within radii[0] h (the next radius where those nodes
+        do not determine a quadratic: two rows of nodes only, say)."""
         h, n = self.h, self.n
         base = np.floor(self.q / h - 0.5).astype(int)
-        k = np.arange(-3, 5)
+        k = np.arange(-5, 7)
         cand = base[:, None, None, :] + np.stack(np.meshgrid(k, k, indexing="ij"), -1)[None]
         cand = cand.reshape(len(self.q), -1, 2)
         ok = (cand >= 0).all(-1) & (cand < n).all(-1)
-        flat = np.where(ok, cand[..., 0] * n + cand[..., 1], 0)
+        flat = np.where(ok, cand[..., 1] * n + cand[..., 0], 0)
         node = np.where(ok, self.index[flat], -1)
         xj = self.x[np.maximum(node, 0)]
         r = (xj - self.q[:, None]) / h
-        wgt = np.where((node >= 0) & self.visible(self.q[:, None], xj),
-                       eq2(np.linalg.norm(r, axis=-1), radius), 0.0)
+        seen = (node >= 0) & self.visible(self.q[:, None], xj)
         P = np.stack([np.ones(r.shape[:2]), r[..., 0], r[..., 1], r[..., 0] ** 2,
                       r[..., 0] * r[..., 1], r[..., 1] ** 2], -1)
-        M = np.einsum("qk,qka,qkb->qab", wgt, P, P)
-        coef = np.linalg.solve(M, np.eye(6)[None, :, :1].repeat(len(M), 0))[..., 0]
-        e = np.einsum("qa,qka,qk->qk", coef, P, wgt)
+        e = None
+        for radius in radii:
+            wgt = np.where(seen, eq2(np.linalg.norm(r, axis=-1), radius), 0.0)
+            M = np.einsum("qk,qka,qkb->qab", wgt, P, P)
+            good = np.linalg.cond(M) < 1e8
+            M[~good] = np.eye(6)
+            coef = np.linalg.solve(M, np.eye(6)[None, :, :1].repeat(len(M), 0))[..., 0]
+            fit = np.einsum("qa,qka,qk->qk", coef, P, wgt)
+            e = np.where(good[:, None], fit, np.nan) if e is None else np.where(
+                np.isnan(e[:, :1]) & good[:, None], fit, e)
+        if np.isnan(e).any():
+            raise ValueError("a wall point sees too few water nodes for a quadratic")
         rows = np.repeat(np.arange(len(self.q)), e.shape[1])
         self.E = sp.csr_matrix((e.ravel(), (rows, np.maximum(node, 0).ravel())),
                                shape=(len(self.q), self.N))
@@ -177,7 +199,7 @@ def pairs(g: Lattice, re=2.1, reach=2.1):
             tgt = g.lattice + [dx, dy]
             inside = (tgt >= 0).all(1) & (tgt < n).all(1)
             mirror = np.where(tgt < 0, -1 - tgt, np.where(tgt >= n, 2 * n - 1 - tgt, tgt))
-            j = g.index[mirror[:, 0] * n + mirror[:, 1]]
+            j = g.index[mirror[:, 1] * n + mirror[:, 0]]
             if (dx, dy) > (0, 0):
                 i = np.where(inside & (j >= 0))[0]
                 vis = g.visible(g.x[i], g.x[j[i]])
@@ -246,6 +268,14 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     lu = spl.splu(kkt)
     dg = np.linalg.norm(go, axis=1)
     sq = np.stack([xi[:, 0] ** 2, xi[:, 0] * xi[:, 1], xi[:, 1] ** 2], 1)
+
+    def moment_of(Q):
+        """The rows' second moments about their own node, sum_j Q_ij (xi_j - xi_i)^2 etc."""
+        q1, qx = Q @ np.ones(g.N), Q @ xi
+        return (Q @ sq - np.stack([2 * xi[:, 0] * qx[:, 0], xi[:, 0] * qx[:, 1]
+                                   + xi[:, 1] * qx[:, 0], 2 * xi[:, 1] * qx[:, 1]], 1)
+                + sq * q1[:, None])[rows_c].ravel()
+
     base, grad_rhs, b = [], [], []
     for a in range(2):
         s0 = 2 * h * w * r[:, a] / (n0 * d * d)      # eq. 4's pair weight; Q in units of h
@@ -254,13 +284,9 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
                                (np.concatenate([I, J, gi]), np.concatenate([J, I, gj]))),
                               shape=(g.N, g.N)) + 0.5 * (g.E.T @ sp.diags(g.w * g.nq[:, a])
                                                          @ g.E) / h
-        base.append((s0, fixed))
+        base.append((s0, fixed, moment_of(fixed)))
         b.append(-(fixed @ X)[rows_c].ravel())
-        # the rows' second moments about their own node: sum_j Q_ij (xi_j - xi_i)^2 etc.
-        q1, qx = fixed @ np.ones(g.N), fixed @ xi
-        moment = (fixed @ sq - np.stack([2 * xi[:, 0] * qx[:, 0], xi[:, 0] * qx[:, 1]
-                                         + xi[:, 1] * qx[:, 0], 2 * xi[:, 1] * qx[:, 1]], 1)
-                  + sq * q1[:, None])[rows_c].ravel()
+        moment = base[-1][2]
         grad_rhs.append(-(C2.T @ (w2 @ moment)) + mu * s0[free] / w_free[free])
     rhs = np.concatenate(grad_rhs + [nu * v0] + b)
     sol = np.zeros_like(rhs)
@@ -275,10 +301,11 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     info["smallest_volume"] = float(V.min() / (h * h))
     out = []
     for a in range(2):
-        s0, fixed = base[a]
+        s0, fixed, moment = base[a]
         s = np.where(free, 0.0, s0)
         s[free] = sol[a * nf:(a + 1) * nf]
         info[f"largest_weight_{a}"] = float(np.abs(s).max() / np.abs(s0).max())
+        info[f"quadratic_{a}"] = float(np.abs((moment + C2 @ s[free]) / np.repeat(v0, 3)).max())
         pair = sp.csr_matrix((np.concatenate([s * free, -s * free]),
                               (np.concatenate([I, J]), np.concatenate([J, I]))),
                              shape=(g.N, g.N))
@@ -366,6 +393,40 @@ def field_errors(g: Lattice, P: Projection):
     return out
 
 
+def manufactured(g: Lattice, P: Projection):
+    """The projection of a gradient field u* = grad p beside the cylinder at rest: exactly,
+    phi = p and u** = 0. p = cos(5 pi x / L) cos(4 pi y / L) - 1.7 cos(3 pi x / L)
+    cos(6 pi y / L) (dP/dn = 0 on the box's walls, as its folds impose). Errors within 3 h of
+    the cylinder and everywhere, relative to max |p| and max |grad p|."""
+    modes = ((5, 4), (3, 6))
+
+    def parts(z):
+        out = []
+        for mx, my in modes:
+            ax, ay = mx * np.pi / BOX, my * np.pi / BOX
+            cx, cy = np.cos(ax * z[:, 0]), np.cos(ay * z[:, 1])
+            sx, sy = np.sin(ax * z[:, 0]), np.sin(ay * z[:, 1])
+            out.append((cx * cy, np.stack([-ax * sx * cy, -ay * cx * sy], 1)))
+        return out
+
+    c = -1.7
+
+    def field(z):
+        (p1, g1), (p2, g2) = parts(z)
+        return p1 + c * p2, g1 + c * g2
+
+    p, grad = field(g.x)
+    u, phi = P.project(grad, np.zeros_like(g.q))
+    p = p - (g.V @ p) / g.V.sum()
+    dist = np.linalg.norm(g.x - g.centre, axis=1) - R
+    m = dist < 3 * g.h
+    scale_p, scale_g = np.abs(p).max(), np.linalg.norm(grad, axis=1).max()
+    return {"pressure 0-3 h": np.abs(phi - p)[m].max() / scale_p,
+            "pressure all": np.abs(phi - p).max() / scale_p,
+            "velocity 0-3 h": np.linalg.norm(u, axis=1)[m].max() / scale_g,
+            "velocity all": np.linalg.norm(u, axis=1).max() / scale_g}
+
+
 def gain(g: Lattice, P: Projection, iterations=200):
     """The projection's largest gain in the V-norm (power iteration), and the largest
     divergence left at the nodes within 2 h of the cylinder by projecting a random field."""
@@ -403,12 +464,13 @@ def main(argv=None):
     a = ap.parse_args(argv)
     prev = None
     for n in (int(s) for s in a.grids.split(",")):
-        g = Lattice(n, a.offset)
+        g = Lattice.at_offset(n, a.offset)
         P = Projection(g, a.stab)
         row = {"per D": 2 * R / g.h, "volume corr": g.correction,
                "SBP residual": P.info["residual"], "largest weight": P.info["largest_weight_0"], "smallest V": P.info["smallest_volume"]}
         if a.what == "check":
             row.update(field_errors(g, P))
+            row.update(manufactured(g, P))
             row["gain"], row["div 2h (h/U)"], row["div all"] = gain(g, P)
         else:
             row["added mass"] = added_mass(g, P)

@@ -1,0 +1,142 @@
+"""The summation-by-parts projection of tools/near_wall_sbp.py inside the code's step, on the
+host: for one free rigid cylinder (the coupling cases'), eq. 9's pressure, solve and eq. 8's
+projection are replaced, every step, by
+
+    (K + rho / M d d^T) phi = Q^T u* - d U*,   u** = u* - G phi,   U** = U* + rho / M d^T phi,
+
+d = E^T W n_y, U* the body's velocity plus dt / M times the viscous pairs' force, p = rho phi /
+dt; the operators rebuilt at the body's place each step. The placement, the predictor, the
+move, the remap and the record are the code's (issue 18, item 2: a test of the projection in
+time, before it goes on the device).
+
+    python tools/sbp_step.py coasting [--dts 0.1,0.025,0.00625] [--set key=value ...]
+    python tools/sbp_step.py struck --grids 50,100 [--set ...]
+
+``coasting``: the coupling case (40 x 40, V(2 s) / V1 at each dt; its known answer: the same
+whatever dt). ``struck``: the struck cylinder's first 20 steps of 10 ms: V1, the largest
+divergence after the projection (D u**, h / U) within 2 h of the wall and elsewhere.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import near_wall_sbp as S  # noqa: E402
+
+from jellywarp.kernels.layout import ACC_VISCOUS_Y  # noqa: E402
+from jellywarp.reports import coupling_cases as cc  # noqa: E402
+
+SCENE = Path(__file__).resolve().parents[1] / "scenes" / "still_water.toml"
+
+
+class SbpStep:
+    """A batch of one cylinder whose pressure, solve and projection phases are the SBP
+    projection's, computed here."""
+
+    def __init__(self, batch):
+        scene = batch.scene
+        if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX):
+            raise SystemExit("one cylinder in the 20 cm box only")
+        if any(batch.model.grid.periodic) or np.any(np.asarray(batch.model.force) != 0):
+            raise SystemExit("a walled box without body force only")
+        self.batch, self.n = batch, scene.domain.resolution[0]
+        self.viscous = scene.method.wall_viscosity in ("pairs", "extrapolated")
+        self.log = []
+        names = [name for name, _ in batch.phases]
+        first, proj = names.index("pressure"), names.index("projection")
+        keep_ghosts = batch.phases[proj][1][-2:]     # ghost_vectors(u**) and eq. 7's div
+        batch.phases = (batch.phases[:first] + [("solve", [self])]
+                        + [("projection", keep_ghosts)] + batch.phases[proj + 1:])
+
+    def __call__(self):
+        b = self.batch
+        w, bodies, body, N = b.work, b.bodies, b.bodies.body, b.N
+        active = bodies.active.numpy()[0, :N] == 1
+        contour = bodies.contour.numpy()[0]
+        g = S.Lattice(self.n, contour.mean(0), polygon=contour, water=active)
+        P = S.Projection(g)
+        u_star = w.u_star.numpy()[0]
+        us = u_star[:N][active]
+        dt, M = float(w.dt.numpy()[0]), float(body.mass.numpy()[0])
+        v_old = float(body.v.numpy()[0])
+        force = float(w.acc.numpy()[0, ACC_VISCOUS_Y]) if self.viscous else 0.0
+        u_body = v_old + dt * force / M
+        d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
+        phi_a, phi_b = P.solve(-P.div_h(us)), P.solve(-d)
+        r = S.RHO / M
+        v_new = (u_body + r * d @ phi_a) / (1.0 - r * d @ phi_b)
+        phi = phi_a + v_new * phi_b
+        grad = np.stack([P.Gx @ phi, P.Gy @ phi], 1)
+        u_proj = u_star.copy()
+        u_proj[:N][active] = us - grad
+        u_proj[:N][~active] = (0.0, v_new)
+        w.u_proj.assign(u_proj[None])
+        p = np.zeros(w.p_next.shape[1])
+        p[:N][active] = S.RHO * phi / dt
+        w.p_next.assign(p[None])
+        for name, value in (("v_implicit", v_new), ("v_pressure", v_new),
+                            ("added_mass", -S.RHO * d @ phi_b),
+                            ("force_wall", M * (v_new - u_body) / dt)):
+            getattr(body, name).assign(np.array([value]))
+        div = P.div_h(us - grad) + d * v_new        # V D u** with the wall at v_new
+        near = np.linalg.norm(g.x - g.centre, axis=1) - S.R < 2 * g.h
+        self.log.append(dict(v=v_new, div_near=np.abs(div[near] / g.V[near]).max(),
+                             div_far=np.abs(div[~near] / g.V[~near]).max(), h=g.h))
+
+
+def coasting(dts, sets):
+    out = []
+    for dt in dts:
+        start = time.perf_counter()
+        steps = int(round(2.0 / dt))
+        batch = cc._cylinder(SCENE, (40, 40), dt, steps, cc.V0, sets)
+        sbp = SbpStep(batch)
+        for _ in range(steps):
+            batch.step()
+        v = [e["v"] for e in sbp.log]
+        out.append((dt, steps, float(batch.bodies.body.v.numpy()[0]) / v[0],
+                    time.perf_counter() - start, min(v) / v[0], max(v) / v[0]))
+        print(f"| {dt} | {steps} | {out[-1][2]:.4f} | {out[-1][4]:.4f}, {out[-1][5]:.4f} "
+              f"| {out[-1][3]:.0f} s |", flush=True)
+    return out
+
+
+def struck(grids, sets):
+    for n in grids:
+        batch = cc._cylinder(SCENE, (n, n), 0.01, 20, cc.V0, sets)
+        sbp = SbpStep(batch)
+        for _ in range(20):
+            batch.step()
+        log = sbp.log
+        speed = max(abs(e["v"]) for e in log)
+        h = log[0]["h"]
+        print(f"| {2 * cc.R / h:.1f} | {log[0]['v']:.6f} | "
+              f"{max(e['div_near'] for e in log) * h / speed:.2e} | "
+              f"{max(e['div_far'] for e in log) * h / speed:.4f} |", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("what", choices=("coasting", "struck"))
+    ap.add_argument("--dts", default="0.1,0.025,0.00625")
+    ap.add_argument("--grids", default="50,100")
+    ap.add_argument("--set", action="append", default=[])
+    a = ap.parse_args(argv)
+    print(f"settings: {a.set or 'defaults'}")
+    if a.what == "coasting":
+        print("| dt [s] | steps | V(2 s) / V1 | min, max V / V1 | wall |")
+        print("| --- | --- | --- | --- | --- |")
+        coasting([float(x) for x in a.dts.split(",")], a.set)
+    else:
+        print("| per D | V1 [m/s] | max D u** h / U within 2 h | elsewhere |")
+        print("| --- | --- | --- | --- |")
+        struck([int(x) for x in a.grids.split(",")], a.set)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
