@@ -40,6 +40,7 @@ import sys
 
 import numpy as np
 import scipy.sparse as sp
+import scikits.umfpack as umfpack
 import scipy.sparse.linalg as spl
 
 from jellywarp import potential
@@ -58,12 +59,13 @@ class Lattice:
     """The water nodes around the cylinder, their volumes, the walls' Gauss points and the
     extrapolation E to them."""
 
-    def __init__(self, n, centre, polygon=None, water=None):
+    def __init__(self, n, centre, polygon=None, water=None, radius=R):
         """n x n nodes at the cell centres (x index fastest, as jellywarp.domain orders them);
-        the cylinder of radius R at ``centre`` as ``polygon`` (ccw; default 8 sides a spacing);
+        the cylinder of ``radius`` at ``centre`` as ``polygon`` (ccw; default 8 sides a spacing);
         ``water`` (n * n,) bool, default the nodes outside the circle."""
         h = self.h = BOX / n
-        self.centre = np.asarray(centre, dtype=float)
+        self.centre, self.radius = np.asarray(centre, dtype=float), radius
+        R = radius
         if polygon is None:
             polygon = potential.polygon_circle(R, int(np.ceil(8 * 2 * np.pi * R / h)), centre)
         self.poly = polygon
@@ -97,13 +99,13 @@ class Lattice:
     def inside(self, p):
         """Whether points p lie inside the polygon (its inscribed circle is close enough
         here: the polygon has 8 sides per spacing)."""
-        return np.linalg.norm(p - self.centre, axis=-1) < R
+        return np.linalg.norm(p - self.centre, axis=-1) < self.radius
 
     def volumes(self, allx, rad):
         """Each cell's water fraction (10 x 10 samples) times h^2; a cut cell whose node is in
         the body gives its water to the nearest water node; then the three moments made exact
         by a correction on the cut cells."""
-        h, n = self.h, self.n
+        h, n, R = self.h, self.n, self.radius
         V = np.full(len(allx), h * h)
         cut = np.where(np.abs(rad - R) < h)[0]
         s = (np.arange(10) + 0.5) / 10 - 0.5
@@ -240,7 +242,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     n0 = eq2(np.linalg.norm([[1, 0], [1, 1], [2, 0]], axis=1), re).dot([4, 4, 4])
     xi = (g.x - g.centre) / h                       # coordinates in spacings
     X = np.stack([np.ones(g.N), xi[:, 0], xi[:, 1]], 1)
-    near = np.linalg.norm(g.x - g.centre, axis=1) - R < band * h
+    near = np.linalg.norm(g.x - g.centre, axis=1) - g.radius < band * h
     free = near[I] & near[J]
     if reach > re:                                  # the farther pairs only beside the body
         keep = free | (d < re * h)
@@ -338,7 +340,7 @@ class Projection:
         pinned = self.K.tolil()          # K's null space is the constants: pin node 0
         pinned[0, :] = 0
         pinned[0, 0] = 1.0
-        self.lu = spl.splu(pinned.tocsc())
+        self.lu = umfpack.splu(pinned.tocsc())
 
     def div_h(self, u):
         """The homogeneous part V D u = -(Q_x^T u_x + Q_y^T u_y)."""
@@ -383,7 +385,7 @@ def field_errors(g: Lattice, P: Projection):
     du = (P.div_h(u_of(x)) + P.wall_flux(u_of(g.q))) / g.V
     lap = -1.49 * k * k * p
     Lp = -(P.A @ p - P.wall_flux(grad_p(g.q))) / g.V        # D G p with the exact Neumann data
-    dist = np.linalg.norm(x - g.centre, axis=1) - R
+    dist = np.linalg.norm(x - g.centre, axis=1) - g.radius
     out = {}
     for lo, hi in ((0, 1), (1, 3)):
         m = (dist >= lo * g.h) & (dist < hi * g.h)
@@ -418,7 +420,7 @@ def manufactured(g: Lattice, P: Projection):
     p, grad = field(g.x)
     u, phi = P.project(grad, np.zeros_like(g.q))
     p = p - (g.V @ p) / g.V.sum()
-    dist = np.linalg.norm(g.x - g.centre, axis=1) - R
+    dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
     m = dist < 3 * g.h
     scale_p, scale_g = np.abs(p).max(), np.linalg.norm(grad, axis=1).max()
     return {"pressure 0-3 h": np.abs(phi - p)[m].max() / scale_p,
@@ -441,7 +443,7 @@ def gain(g: Lattice, P: Projection, iterations=200):
         largest = np.linalg.norm(v * sq)
         u = v
     v, _ = P.project(rng.standard_normal((g.N, 2)), zero)
-    dist = np.linalg.norm(g.x - g.centre, axis=1) - R
+    dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
     div = (P.div_h(v) / g.V)
     return largest, float(np.abs(div[dist < 2 * g.h]).max() * g.h), float(np.abs(div).max() * g.h)
 

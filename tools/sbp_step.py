@@ -27,8 +27,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import near_wall_sbp as S  # noqa: E402
 
+from jellywarp.batch import Batch  # noqa: E402
 from jellywarp.kernels.layout import ACC_VISCOUS_Y  # noqa: E402
 from jellywarp.reports import coupling_cases as cc  # noqa: E402
+from jellywarp.run import creature_of  # noqa: E402
+from jellywarp.scene import load_scene  # noqa: E402
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "still_water.toml"
 
@@ -39,12 +42,15 @@ class SbpStep:
 
     def __init__(self, batch):
         scene = batch.scene
-        if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX):
+        if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX) or len(
+                set(scene.domain.resolution)) != 1:
             raise SystemExit("one cylinder in the 20 cm box only")
         if any(batch.model.grid.periodic) or np.any(np.asarray(batch.model.force) != 0):
             raise SystemExit("a walled box without body force only")
         self.batch, self.n = batch, scene.domain.resolution[0]
         self.viscous = scene.method.wall_viscosity in ("pairs", "extrapolated")
+        self.motion = getattr(batch.bodies, "motion", None)
+        self.prescribed = self.motion is not None and int(self.motion.prescribed.numpy()[0])
         self.log = []
         names = [name for name, _ in batch.phases]
         first, proj = names.index("pressure"), names.index("projection")
@@ -57,7 +63,9 @@ class SbpStep:
         w, bodies, body, N = b.work, b.bodies, b.bodies.body, b.N
         active = bodies.active.numpy()[0, :N] == 1
         contour = bodies.contour.numpy()[0]
-        g = S.Lattice(self.n, contour.mean(0), polygon=contour, water=active)
+        centre = contour.mean(0)
+        radius = float(np.linalg.norm(contour - centre, axis=1).mean())
+        g = S.Lattice(self.n, centre, polygon=contour, water=active, radius=radius)
         P = S.Projection(g)
         u_star = w.u_star.numpy()[0]
         us = u_star[:N][active]
@@ -68,7 +76,11 @@ class SbpStep:
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
         phi_a, phi_b = P.solve(-P.div_h(us)), P.solve(-d)
         r = S.RHO / M
-        v_new = (u_body + r * d @ phi_a) / (1.0 - r * d @ phi_b)
+        if self.prescribed:
+            table = self.motion.velocity.numpy()[0]
+            v_new = float(table[min(int(b.counters.step.numpy()[0]), len(table) - 1)])
+        else:
+            v_new = (u_body + r * d @ phi_a) / (1.0 - r * d @ phi_b)
         phi = phi_a + v_new * phi_b
         grad = np.stack([P.Gx @ phi, P.Gy @ phi], 1)
         u_proj = u_star.copy()
@@ -80,12 +92,13 @@ class SbpStep:
         w.p_next.assign(p[None])
         for name, value in (("v_implicit", v_new), ("v_pressure", v_new),
                             ("added_mass", -S.RHO * d @ phi_b),
-                            ("force_wall", M * (v_new - u_body) / dt)):
+                            ("force_wall", S.RHO / dt * d @ phi)):
             getattr(body, name).assign(np.array([value]))
         div = P.div_h(us - grad) + d * v_new        # V D u** with the wall at v_new
-        near = np.linalg.norm(g.x - g.centre, axis=1) - S.R < 2 * g.h
+        near = np.linalg.norm(g.x - g.centre, axis=1) - g.radius < 2 * g.h
         self.log.append(dict(v=v_new, div_near=np.abs(div[near] / g.V[near]).max(),
-                             div_far=np.abs(div[~near] / g.V[~near]).max(), h=g.h))
+                             div_far=np.abs(div[~near] / g.V[~near]).max(), h=g.h,
+                             force=S.RHO / dt * d @ phi + force, dt=dt))
 
 
 def coasting(dts, sets):
@@ -119,15 +132,44 @@ def struck(grids, sets):
               f"{max(e['div_far'] for e in log) * h / speed:.4f} |", flush=True)
 
 
+def oscillating(per_diameters, sets):
+    """scenes/validation/cylinder_oscillating.toml at ``per_diameters``: C_d and C_i of
+    Morison's equation over cycles 2 on, from the force the SBP step gives (pressure d^T phi
+    rho / dt plus the viscous pairs')."""
+    path = SCENE.parent / "validation" / "cylinder_oscillating.toml"
+    for per_d in per_diameters:
+        start = time.perf_counter()
+        base = load_scene(path, list(sets))
+        n = round(base.domain.size[0] * per_d / base.body.diameter)
+        scene = load_scene(path, [*sets, f"domain.resolution=[{n},{n}]"])
+        creature = creature_of(scene)
+        batch = Batch(scene, [creature], "cpu")
+        sbp = SbpStep(batch)
+        for _ in range(creature.steps):
+            batch.step()
+        log = sbp.log
+        t = np.cumsum([e["dt"] for e in log])
+        cd, ci = cc.morison(t, np.array([e["v"] for e in log]),
+                            np.array([e["force"] for e in log]), S.RHO, scene.body.diameter,
+                            1.0 / scene.body.frequency)
+        print(f"| {per_d} | {n} | {len(log)} | {cd:.4f} | {ci:.4f} "
+              f"| {time.perf_counter() - start:.0f} s |", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("coasting", "struck"))
+    ap.add_argument("what", choices=("coasting", "struck", "oscillating"))
     ap.add_argument("--dts", default="0.1,0.025,0.00625")
-    ap.add_argument("--grids", default="50,100")
+    ap.add_argument("--grids", default="50,100", help="struck: nodes along the box; "
+                    "oscillating: nodes per D")
     ap.add_argument("--set", action="append", default=[])
     a = ap.parse_args(argv)
     print(f"settings: {a.set or 'defaults'}")
-    if a.what == "coasting":
+    if a.what == "oscillating":
+        print("| per D | nodes | steps | C_d (2.09) | C_i (1.45) | wall |")
+        print("| --- | --- | --- | --- | --- | --- |")
+        oscillating([int(x) for x in a.grids.split(",")], a.set)
+    elif a.what == "coasting":
         print("| dt [s] | steps | V(2 s) / V1 | min, max V / V1 | wall |")
         print("| --- | --- | --- | --- | --- |")
         coasting([float(x) for x in a.dts.split(",")], a.set)
