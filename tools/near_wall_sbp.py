@@ -296,7 +296,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     for _ in range(10):
         sol += lu.solve(rhs - kkt @ sol - np.concatenate([np.zeros(n_un), eps * sol[n_un:]]))
     info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
-                pairs=(I, J, r, w))
+                pairs=(I, J, r, w), ghosts=(gi, gj, go))
     V = g.V.copy()
     V[rows_c] = sol[2 * nf:n_un] * h * h
     info["volume_change"] = float(np.abs(V - g.V).max() / (h * h))
@@ -319,23 +319,51 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
 class Projection:
     """G, D, K and the solve for one lattice."""
 
-    def __init__(self, g: Lattice, stab=1.0, reach=5.0):
+    def __init__(self, g: Lattice, stab=1.0, reach=5.0, interior="wide", blend=(5.0, 7.0)):
+        """interior = "wide": K = D G everywhere plus ``stab`` times the checkerboard penalty on
+        the pairs farther than ``reach`` h from every wall. interior = "compact": K = Q^T
+        diag(chi / V) Q + sum over pairs of (1 - chi_ij) c_ij (e_i - e_j)(e_i - e_j)^T, eq. 9's
+        compact lattice Laplacian (c_ij = 4 h^2 w / (lambda n0)) where chi = 0, chi = 1 within
+        blend[0] h of the cylinder, 0 beyond blend[1] h, linear between; both symmetric, and
+        K = D G on the rows within 2 h of the wall."""
         self.g = g
         self.Qx, self.Qy, self.info = sbp_gradient(g)
         iv = sp.diags(1 / g.V)
         self.Gx, self.Gy = (iv @ self.Qx).tocsr(), (iv @ self.Qy).tocsr()
         A = self.Qx.T @ iv @ self.Qx + self.Qy.T @ iv @ self.Qy
         I, J, r, w = self.info["pairs"]
-        far = (g.wall_distance[I] > reach * g.h) & (g.wall_distance[J] > reach * g.h)
-        I, J, r, w = I[far], J[far], r[far], w[far]
-        m = len(I)
-        jump = sp.csr_matrix((np.concatenate([-np.ones(m), np.ones(m)]),
-                              (np.tile(np.arange(m), 2), np.concatenate([I, J]))),
-                             shape=(m, g.N))
-        half = sp.csr_matrix((np.ones(2 * m) * 0.5, (np.tile(np.arange(m), 2),
-                                                      np.concatenate([I, J]))), shape=(m, g.N))
-        Rm = jump - sp.diags(r[:, 0]) @ half @ self.Gx - sp.diags(r[:, 1]) @ half @ self.Gy
-        self.K = (A + stab * Rm.T @ sp.diags(w / w.sum() * g.N) @ Rm).tocsc()
+        if interior == "compact":
+            dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
+            chi = np.clip((blend[1] * g.h - dist) / ((blend[1] - blend[0]) * g.h), 0.0, 1.0)
+            gi, gj, go = self.info["ghosts"]
+            re = 2.1
+            close = np.linalg.norm(r, axis=1) < re * g.h
+            ri, rj = np.concatenate([I[close], J[close], gi]), np.concatenate([J[close], I[close], gj])
+            dr = np.concatenate([np.linalg.norm(r[close], axis=1)] * 2 + [np.linalg.norm(go, axis=1)])
+            wl = eq2(dr, re * g.h)
+            offs = np.array([[1, 0], [1, 1], [2, 0]])
+            n0 = eq2(np.linalg.norm(offs, axis=1), re) @ [4, 4, 4]
+            lam = (eq2(np.linalg.norm(offs, axis=1), re) * (offs ** 2).sum(1)) @ [4, 4, 4] / n0
+            c = 4 * wl / (lam * n0) * (1 - 0.5 * (chi[ri] + chi[rj]))
+            c[ri == rj] = 0.0
+            Lc = sp.csr_matrix((np.concatenate([c, -c]), (np.concatenate([ri, ri]),
+                                                         np.concatenate([ri, rj]))),
+                               shape=(g.N, g.N))
+            self.K = (self.Qx.T @ sp.diags(chi / g.V) @ self.Qx
+                      + self.Qy.T @ sp.diags(chi / g.V) @ self.Qy + Lc).tocsc()
+            self.chi = chi
+        else:
+            far = (g.wall_distance[I] > reach * g.h) & (g.wall_distance[J] > reach * g.h)
+            I, J, r, w = I[far], J[far], r[far], w[far]
+            m = len(I)
+            jump = sp.csr_matrix((np.concatenate([-np.ones(m), np.ones(m)]),
+                                  (np.tile(np.arange(m), 2), np.concatenate([I, J]))),
+                                 shape=(m, g.N))
+            half = sp.csr_matrix((np.ones(2 * m) * 0.5, (np.tile(np.arange(m), 2),
+                                                          np.concatenate([I, J]))),
+                                 shape=(m, g.N))
+            Rm = jump - sp.diags(r[:, 0]) @ half @ self.Gx - sp.diags(r[:, 1]) @ half @ self.Gy
+            self.K = (A + stab * Rm.T @ sp.diags(w / w.sum() * g.N) @ Rm).tocsc()
         self.A = A.tocsc()
         pinned = self.K.tolil()          # K's null space is the constants: pin node 0
         pinned[0, :] = 0
@@ -463,11 +491,13 @@ def main(argv=None):
     ap.add_argument("--grids", default="50,100,200")
     ap.add_argument("--offset", type=float, default=0.0)
     ap.add_argument("--stab", type=float, default=1.0)
+    ap.add_argument("--interior", choices=("wide", "compact"), default="wide",
+                    help="K away from the wall: D G with a checkerboard penalty, or eq. 9's")
     a = ap.parse_args(argv)
     prev = None
     for n in (int(s) for s in a.grids.split(",")):
         g = Lattice.at_offset(n, a.offset)
-        P = Projection(g, a.stab)
+        P = Projection(g, a.stab, interior=a.interior)
         row = {"per D": 2 * R / g.h, "volume corr": g.correction,
                "SBP residual": P.info["residual"], "largest weight": P.info["largest_weight_0"], "smallest V": P.info["smallest_volume"]}
         if a.what == "check":
