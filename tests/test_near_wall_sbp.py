@@ -36,7 +36,7 @@ def test_summation_by_parts_and_exact_on_linear_fields(tool, coarse):
     node there (D with the wall moving as the field); the volumes' moments are the polygonal
     water's."""
     g, P = coarse
-    near = np.linalg.norm(g.x - g.centre, axis=1) - tool.R < 4 * g.h
+    near = g.dist < 4 * g.h
     for a, Q in enumerate((P.Qx, P.Qy)):
         B = (g.E.T @ sp.diags(g.w * g.nq[:, a]) @ g.E).toarray()
         sym = (Q + Q.T).toarray() - B
@@ -61,7 +61,7 @@ def test_projection_contracts_and_leaves_no_divergence_beside_the_wall(tool, coa
     rng = np.random.default_rng(7)
     weight = np.sqrt(g.V)[:, None]
     zero = np.zeros_like(g.q)
-    near = np.linalg.norm(g.x - g.centre, axis=1) - tool.R < 2 * g.h
+    near = g.dist < 2 * g.h
     for _ in range(3):
         u = rng.standard_normal((g.N, 2))
         v, _ = P.project(u, zero)

@@ -55,37 +55,48 @@ def eq2(r, re):
     return np.where(s < 1, 2 - s * s, np.where(s < 2, (s - 2) ** 2, 0.0))
 
 
+def segment_distance(p, a, b):
+    """Distance from points p (P, 2) to the segments a-b (M, 2): (P, M)."""
+    d = b - a
+    t = np.clip(((p[:, None] - a[None]) * d[None]).sum(-1) / (d * d).sum(-1)[None], 0, 1)
+    return np.linalg.norm(p[:, None] - a[None] - t[..., None] * d[None], axis=-1)
+
+
 class Lattice:
-    """The water nodes around the cylinder, their volumes, the walls' Gauss points and the
-    extrapolation E to them."""
+    """The water nodes around a body, their volumes, the walls' Gauss points and the
+    extrapolation E to them. The body is a closed polygon; given a ``radius`` it is taken for
+    the circle it is inscribed in where a node's side or a segment's crossing is decided
+    (the cylinder: fast and exact enough at 8 sides a spacing), else the polygon itself (the
+    bell: its thin margins)."""
 
     def __init__(self, n, centre, polygon=None, water=None, radius=R):
         """n x n nodes at the cell centres (x index fastest, as jellywarp.domain orders them);
-        the cylinder of ``radius`` at ``centre`` as ``polygon`` (ccw; default 8 sides a spacing);
-        ``water`` (n * n,) bool, default the nodes outside the circle."""
+        the body ``polygon`` (either orientation; default the circle of ``radius`` at ``centre``
+        at 8 sides a spacing); ``water`` (n * n,) bool, default the nodes outside the body."""
         h = self.h = BOX / n
         self.centre, self.radius = np.asarray(centre, dtype=float), radius
-        R = radius
         if polygon is None:
-            polygon = potential.polygon_circle(R, int(np.ceil(8 * 2 * np.pi * R / h)), centre)
-        self.poly = polygon
-        edge = np.roll(polygon, -1, 0) - polygon
-        lever = self.centre - polygon
-        self.inradius = float(np.min(np.abs(edge[:, 0] * lever[:, 1] - edge[:, 1] * lever[:, 0])
-                                     / np.linalg.norm(edge, axis=1)))
+            polygon = potential.polygon_circle(radius, int(np.ceil(8 * 2 * np.pi * radius / h)),
+                                               centre)
+        self.poly = np.asarray(polygon, dtype=float)
+        self.ends = np.roll(self.poly, -1, 0)
+        if radius is not None:
+            edge, lever = self.ends - self.poly, self.centre - self.poly
+            self.inradius = float(np.min(np.abs(edge[:, 0] * lever[:, 1] - edge[:, 1]
+                                                * lever[:, 0]) / np.linalg.norm(edge, axis=1)))
         ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="xy")
         allx = np.stack([(ix.ravel() + 0.5) * h, (iy.ravel() + 0.5) * h], 1)
-        rad = np.linalg.norm(allx - self.centre, axis=1)
-        water = rad > R if water is None else np.asarray(water, dtype=bool)
+        dist_all = self.distance(allx)
+        water = ~self.inside(allx) if water is None else np.asarray(water, dtype=bool)
         self.lattice = np.stack([ix.ravel(), iy.ravel()], 1)[water]
         self.x = allx[water]
         self.water = water
         self.index = -np.ones(n * n, int)
         self.index[np.where(water)[0]] = np.arange(water.sum())
         self.n, self.N = n, int(water.sum())
-        self.wall_distance = np.minimum(np.linalg.norm(self.x - self.centre, axis=1) - R,
-                                        np.minimum(self.x, BOX - self.x).min(1))
-        self.volumes(allx, rad)
+        self.dist = dist_all[water]                     # to the body's wall
+        self.wall_distance = np.minimum(self.dist, np.minimum(self.x, BOX - self.x).min(1))
+        self.volumes(allx, dist_all)
         self.gauss_points()
         self.extrapolation()
 
@@ -96,37 +107,53 @@ class Lattice:
         h = BOX / n
         return cls(n, (BOX / 2 + offset * h, BOX / 2 + 0.613 * offset * h))
 
-    def inside(self, p):
-        """Whether points p lie inside the polygon (its inscribed circle is close enough
-        here: the polygon has 8 sides per spacing)."""
-        return np.linalg.norm(p - self.centre, axis=-1) < self.radius
+    def distance(self, p, chunk=4096):
+        """Distance from points p (P, 2) to the body's wall."""
+        if self.radius is not None:
+            return np.abs(np.linalg.norm(p - self.centre, axis=-1) - self.radius)
+        return np.concatenate([segment_distance(p[k:k + chunk], self.poly, self.ends).min(1)
+                               for k in range(0, len(p), chunk)] or [np.zeros(0)])
 
-    def volumes(self, allx, rad):
-        """Each cell's water fraction (10 x 10 samples) times h^2; a cut cell whose node is in
-        the body gives its water to the nearest water node; then the three moments made exact
-        by a correction on the cut cells."""
-        h, n, R = self.h, self.n, self.radius
-        V = np.full(len(allx), h * h)
-        cut = np.where(np.abs(rad - R) < h)[0]
+    def inside(self, p, chunk=4096):
+        """Whether points p (..., 2) lie inside the body (even-odd rule on the polygon)."""
+        if self.radius is not None:
+            return np.linalg.norm(p - self.centre, axis=-1) < self.radius
+        flat = p.reshape(-1, 2)
+        out = []
+        a, b = self.poly, self.ends
+        for k in range(0, len(flat), chunk):
+            x, y = flat[k:k + chunk, :1], flat[k:k + chunk, 1:]
+            crosses = (a[:, 1] > y) != (b[:, 1] > y)
+            xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / np.where(
+                b[:, 1] == a[:, 1], 1.0, b[:, 1] - a[:, 1])
+            out.append((crosses & (x < xs)).sum(1) % 2 == 1)
+        return np.concatenate(out).reshape(p.shape[:-1])
+
+    def volumes(self, allx, dist_all):
+        """Each cell's water fraction (10 x 10 samples) times h^2; a cut cell whose node is dry
+        gives its water to the nearest water node; then the three moments made exact by a
+        correction on the cut cells (the least-squares volumes of sbp_gradient start here)."""
+        h = self.h
+        V = np.where(self.water, h * h, 0.0)
+        cut = np.where(dist_all < h)[0]
         s = (np.arange(10) + 0.5) / 10 - 0.5
         sub = np.stack(np.meshgrid(s, s, indexing="ij"), -1).reshape(-1, 2) * h
-        frac = (~self.inside(allx[cut, None, :] + sub[None])).mean(1)
-        V[cut] = frac * h * h
-        V[~self.water & ~np.isin(np.arange(len(allx)), cut)] = 0.0
+        V[cut] = (~self.inside(allx[cut, None, :] + sub[None])).mean(1) * h * h
         vol = V[self.water].copy()
         for c in np.where(~self.water & (V > 0))[0]:     # a dry node's water to its nearest
             vol[np.argmin(np.linalg.norm(self.x - allx[c], axis=1))] += V[c]
         # exact moments of the polygonal water: box minus polygon
-        a = self.poly
-        b = np.roll(a, -1, 0)
+        a, b = self.poly, self.ends
         cross = a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]
-        area = 0.5 * cross.sum()
-        cx = ((a[:, 0] + b[:, 0]) * cross).sum() / (6 * area)
-        cy = ((a[:, 1] + b[:, 1]) * cross).sum() / (6 * area)
+        signed = 0.5 * cross.sum()
+        cx = ((a[:, 0] + b[:, 0]) * cross).sum() / (6 * signed)
+        cy = ((a[:, 1] + b[:, 1]) * cross).sum() / (6 * signed)
+        area = abs(signed)
         target = np.array([BOX ** 2 - area, BOX ** 3 / 2 - area * cx, BOX ** 3 / 2 - area * cy])
-        near = np.where(np.linalg.norm(self.x - self.centre, axis=1) < R + h)[0]
-        basis = np.stack([np.ones(len(near)), (self.x[near] - self.centre).T[0] / R,
-                          (self.x[near] - self.centre).T[1] / R], 1) * vol[near, None]
+        near = np.where(self.dist < h)[0]
+        scale = np.sqrt(area)
+        basis = np.stack([np.ones(len(near)), (self.x[near, 0] - cx) / scale,
+                          (self.x[near, 1] - cy) / scale], 1) * vol[near, None]
         moments = np.stack([np.ones(self.N), self.x[:, 0], self.x[:, 1]], 1)
         alpha = np.linalg.solve(moments[near].T @ basis, target - moments.T @ vol)
         vol[near] += basis @ alpha
@@ -135,23 +162,41 @@ class Lattice:
         assert vol.min() > 0, "a node's volume came out negative"
 
     def gauss_points(self):
-        """Two Gauss points on each panel of the cylinder's polygon, normals into the body."""
-        a = self.poly
-        b = np.roll(a, -1, 0)
-        t = b - a
+        """Two Gauss points on each edge of the polygon, normals into the body (out of the
+        water)."""
+        a, t = self.poly, self.ends - self.poly
         ds = np.linalg.norm(t, axis=1)
-        normal = np.stack([-t[:, 1], t[:, 0]], 1) / ds[:, None]      # ccw polygon: inward
-        q = [a[:, None] + GAUSS[None, :, None] * t[:, None]]
-        w, nn = [np.repeat(ds / 2, 2)], [np.repeat(normal, 2, 0)]
-        self.q = np.vstack([x.reshape(-1, 2) for x in q])
-        self.w, self.nq = np.concatenate(w), np.vstack(nn)
+        ccw = np.sign((a[:, 0] * self.ends[:, 1] - self.ends[:, 0] * a[:, 1]).sum())
+        normal = ccw * np.stack([-t[:, 1], t[:, 0]], 1) / ds[:, None]
+        self.q = (a[:, None] + GAUSS[None, :, None] * t[:, None]).reshape(-1, 2)
+        self.w, self.nq = np.repeat(ds / 2, 2), np.repeat(normal, 2, 0)
+        self.edge_of_q = np.repeat(np.arange(len(a)), 2)
 
-    def visible(self, a, b):
-        """Whether the segments a-b miss the polygon's inscribed circle."""
-        d = b - a
-        t = np.clip(((self.centre - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-300), 0, 1)
-        closest = a + t[..., None] * d
-        return np.linalg.norm(closest - self.centre, axis=-1) >= self.inradius * (1 - 1e-12)
+    def visible(self, a, b, chunk=4096):
+        """Whether the segments a-b (..., 2) cross no edge of the body (for the circle: miss
+        its polygon's inscribed circle)."""
+        if self.radius is not None:
+            d = b - a
+            t = np.clip(((self.centre - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-300),
+                        0, 1)
+            closest = a + t[..., None] * d
+            return np.linalg.norm(closest - self.centre, axis=-1) >= self.inradius * (1 - 1e-12)
+        a, b = np.broadcast_arrays(a, b)
+        shape = a.shape[:-1]
+        a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+        p, q = self.poly, self.ends
+
+        def side(o, u, v):      # orientation of (o, u, v), broadcast (K, M)
+            return np.sign((u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1])
+                           - (u[..., 1] - o[..., 1]) * (v[..., 0] - o[..., 0]))
+        out = []
+        for k in range(0, len(a), chunk):
+            s0, s1 = a[k:k + chunk, None], b[k:k + chunk, None]
+            e0, e1 = p[None], q[None]
+            hit = ((side(s0, s1, e0) * side(s0, s1, e1) <= 0)
+                   & (side(e0, e1, s0) * side(e0, e1, s1) <= 0))
+            out.append(~hit.any(1))
+        return np.concatenate(out).reshape(shape)
 
     def extrapolation(self, radii=(3.0, 4.0, 5.0)):
         """E (Q x N): each Gauss point's value from the quadratic weighted least-squares fit
@@ -167,7 +212,8 @@ class Lattice:
         node = np.where(ok, self.index[flat], -1)
         xj = self.x[np.maximum(node, 0)]
         r = (xj - self.q[:, None]) / h
-        seen = (node >= 0) & self.visible(self.q[:, None], xj)
+        start = self.q[:, None] + 1e-7 * (xj - self.q[:, None])    # off its own edge
+        seen = (node >= 0) & self.visible(start, xj)
         P = np.stack([np.ones(r.shape[:2]), r[..., 0], r[..., 1], r[..., 0] ** 2,
                       r[..., 0] * r[..., 1], r[..., 1] ** 2], -1)
         e = None
@@ -228,12 +274,14 @@ def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
                            np.repeat(np.concatenate([k, k]), 3))), shape=shape)
 
 
-def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
+def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_volume=0.2):
     """Q_x, Q_y and the volumes V with Q + Q^T = E^T W N E beside the cylinder and
     Q {1, x, y} = V {0, e} at every node within ``band`` h of it (the box's walls are mirror
     folds, as in the code); of those, the one closest to exact on quadratics (the rows' second
     moments in the V^-1 norm), plus mu times the pair weights' change (weighted by 1 / w) and
-    nu times the volumes' change from the cells' water fractions (in h^2)."""
+    nu times the volumes' change from the cells' water fractions (in h^2); a volume that comes
+    out below ``min_volume`` times its cell's water is held near 1.5 times that and the
+    problem solved again."""
     I, J, r, (gi, gj, go) = pairs(g, re, reach)
     h = g.h
     d = np.linalg.norm(r, axis=1)
@@ -242,7 +290,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     n0 = eq2(np.linalg.norm([[1, 0], [1, 1], [2, 0]], axis=1), re).dot([4, 4, 4])
     xi = (g.x - g.centre) / h                       # coordinates in spacings
     X = np.stack([np.ones(g.N), xi[:, 0], xi[:, 1]], 1)
-    near = np.linalg.norm(g.x - g.centre, axis=1) - g.radius < band * h
+    near = g.dist < band * h
     free = near[I] & near[J]
     if reach > re:                                  # the farther pairs only beside the body
         keep = free | (d < re * h)
@@ -263,11 +311,8 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
     # unknowns [delta_x, delta_y, v]; constraints C delta_a - v e_a = b_a
     ev = [sp.csr_matrix((-np.ones(nb), (3 * np.arange(nb) + 1 + a, np.arange(nb))),
                         shape=(3 * nb, nb)) for a in range(2)]
-    Hfull = sp.block_diag([H1, H1, nu * sp.identity(nb)])
+    nu_v, floor = np.full(nb, nu), v0.copy()
     Cfull = sp.bmat([[C, None, ev[0]], [None, C, ev[1]]])
-    eps = 1e-12
-    kkt = sp.bmat([[Hfull, Cfull.T], [Cfull, -eps * sp.identity(6 * nb)]], format="csc")
-    lu = spl.splu(kkt)
     dg = np.linalg.norm(go, axis=1)
     sq = np.stack([xi[:, 0] ** 2, xi[:, 0] * xi[:, 1], xi[:, 1] ** 2], 1)
 
@@ -290,11 +335,20 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1):
         b.append(-(fixed @ X)[rows_c].ravel())
         moment = base[-1][2]
         grad_rhs.append(-(C2.T @ (w2 @ moment)) + mu * s0[free] / w_free[free])
-    rhs = np.concatenate(grad_rhs + [nu * v0] + b)
-    sol = np.zeros_like(rhs)
-    n_un = 2 * nf + nb
-    for _ in range(10):
-        sol += lu.solve(rhs - kkt @ sol - np.concatenate([np.zeros(n_un), eps * sol[n_un:]]))
+    eps = 1e-12
+    for _ in range(6):     # volumes pulled up to a floor where the least squares drove them low
+        Hfull = sp.block_diag([H1, H1, sp.diags(nu_v)])
+        kkt = sp.bmat([[Hfull, Cfull.T], [Cfull, -eps * sp.identity(6 * nb)]], format="csc")
+        lu = spl.splu(kkt)
+        rhs = np.concatenate(grad_rhs + [nu_v * floor] + b)
+        sol = np.zeros_like(rhs)
+        n_un = 2 * nf + nb
+        for _ in range(10):
+            sol += lu.solve(rhs - kkt @ sol - np.concatenate([np.zeros(n_un), eps * sol[n_un:]]))
+        low = sol[2 * nf:n_un] < min_volume * v0
+        if not low.any():
+            break
+        nu_v[low], floor[low] = 1e4, min_volume * v0[low] * 1.5
     info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
                 pairs=(I, J, r, w), ghosts=(gi, gj, go))
     V = g.V.copy()
@@ -333,7 +387,7 @@ class Projection:
         A = self.Qx.T @ iv @ self.Qx + self.Qy.T @ iv @ self.Qy
         I, J, r, w = self.info["pairs"]
         if interior == "compact":
-            dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
+            dist = g.dist
             chi = np.clip((blend[1] * g.h - dist) / ((blend[1] - blend[0]) * g.h), 0.0, 1.0)
             gi, gj, go = self.info["ghosts"]
             re = 2.1
@@ -413,7 +467,7 @@ def field_errors(g: Lattice, P: Projection):
     du = (P.div_h(u_of(x)) + P.wall_flux(u_of(g.q))) / g.V
     lap = -1.49 * k * k * p
     Lp = -(P.A @ p - P.wall_flux(grad_p(g.q))) / g.V        # D G p with the exact Neumann data
-    dist = np.linalg.norm(x - g.centre, axis=1) - g.radius
+    dist = g.dist
     out = {}
     for lo, hi in ((0, 1), (1, 3)):
         m = (dist >= lo * g.h) & (dist < hi * g.h)
@@ -448,7 +502,7 @@ def manufactured(g: Lattice, P: Projection):
     p, grad = field(g.x)
     u, phi = P.project(grad, np.zeros_like(g.q))
     p = p - (g.V @ p) / g.V.sum()
-    dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
+    dist = g.dist
     m = dist < 3 * g.h
     scale_p, scale_g = np.abs(p).max(), np.linalg.norm(grad, axis=1).max()
     return {"pressure 0-3 h": np.abs(phi - p)[m].max() / scale_p,
@@ -471,7 +525,7 @@ def gain(g: Lattice, P: Projection, iterations=200):
         largest = np.linalg.norm(v * sq)
         u = v
     v, _ = P.project(rng.standard_normal((g.N, 2)), zero)
-    dist = np.linalg.norm(g.x - g.centre, axis=1) - g.radius
+    dist = g.dist
     div = (P.div_h(v) / g.V)
     return largest, float(np.abs(div[dist < 2 * g.h]).max() * g.h), float(np.abs(div).max() * g.h)
 
@@ -498,7 +552,7 @@ def main(argv=None):
     for n in (int(s) for s in a.grids.split(",")):
         g = Lattice.at_offset(n, a.offset)
         P = Projection(g, a.stab, interior=a.interior)
-        row = {"per D": 2 * R / g.h, "volume corr": g.correction,
+        row = {"per D": 2 * g.radius / g.h, "volume corr": g.correction,
                "SBP residual": P.info["residual"], "largest weight": P.info["largest_weight_0"], "smallest V": P.info["smallest_volume"]}
         if a.what == "check":
             row.update(field_errors(g, P))

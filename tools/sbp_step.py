@@ -40,7 +40,7 @@ class SbpStep:
     """A batch of one cylinder whose pressure, solve and projection phases are the SBP
     projection's, computed here."""
 
-    def __init__(self, batch):
+    def __init__(self, batch, interior="wide"):
         scene = batch.scene
         if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX) or len(
                 set(scene.domain.resolution)) != 1:
@@ -52,11 +52,26 @@ class SbpStep:
         self.motion = getattr(batch.bodies, "motion", None)
         self.prescribed = self.motion is not None and int(self.motion.prescribed.numpy()[0])
         self.log = []
+        self.interior = interior
         names = [name for name, _ in batch.phases]
         first, proj = names.index("pressure"), names.index("projection")
         keep_ghosts = batch.phases[proj][1][-2:]     # ghost_vectors(u**) and eq. 7's div
         batch.phases = (batch.phases[:first] + [("solve", [self])]
                         + [("projection", keep_ghosts)] + batch.phases[proj + 1:])
+
+    def deformation(self, g, dt):
+        """The wall's deformation velocity at g's Gauss points (the stroke's vertices from this
+        row to the next, linear along each edge), its net flux taken out (the bell's area
+        changes by 2e-9 of itself over a cycle; the walled box's water cannot)."""
+        table, b = self.batch.bodies.tables[0], self.batch
+        row = int(b.counters.step.numpy()[0]) % table.rows
+        v = (table.contour[(row + 1) % table.rows] - table.contour[row]) / dt
+        f = np.tile(S.GAUSS, len(v))[:, None]
+        edge = g.edge_of_q
+        vq = (1 - f) * v[edge] + f * v[(edge + 1) % len(v)]
+        un = (vq * g.nq).sum(1)
+        un -= (g.w @ un) / g.w.sum()
+        return un[:, None] * g.nq
 
     def __call__(self):
         b = self.batch
@@ -64,9 +79,11 @@ class SbpStep:
         active = bodies.active.numpy()[0, :N] == 1
         contour = bodies.contour.numpy()[0]
         centre = contour.mean(0)
-        radius = float(np.linalg.norm(contour - centre, axis=1).mean())
-        g = S.Lattice(self.n, centre, polygon=contour, water=active, radius=radius)
-        P = S.Projection(g)
+        radii = np.linalg.norm(contour - centre, axis=1)
+        circle = radii.std() < 1e-9 * radii.mean()
+        g = S.Lattice(self.n, centre, polygon=contour, water=active,
+                      radius=float(radii.mean()) if circle else None)
+        P = S.Projection(g, interior=self.interior)
         u_star = w.u_star.numpy()[0]
         us = u_star[:N][active]
         dt, M = float(w.dt.numpy()[0]), float(body.mass.numpy()[0])
@@ -74,7 +91,8 @@ class SbpStep:
         force = float(w.acc.numpy()[0, ACC_VISCOUS_Y]) if self.viscous else 0.0
         u_body = v_old + dt * force / M
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
-        phi_a, phi_b = P.solve(-P.div_h(us)), P.solve(-d)
+        d_shape = P.wall_flux(self.deformation(g, dt))
+        phi_a, phi_b = P.solve(-P.div_h(us) - d_shape), P.solve(-d)
         r = S.RHO / M
         if self.prescribed:
             table = self.motion.velocity.numpy()[0]
@@ -94,8 +112,8 @@ class SbpStep:
                             ("added_mass", -S.RHO * d @ phi_b),
                             ("force_wall", S.RHO / dt * d @ phi)):
             getattr(body, name).assign(np.array([value]))
-        div = P.div_h(us - grad) + d * v_new        # V D u** with the wall at v_new
-        near = np.linalg.norm(g.x - g.centre, axis=1) - g.radius < 2 * g.h
+        div = P.div_h(us - grad) + d * v_new + d_shape    # V D u** with the wall moving
+        near = g.dist < 2 * g.h
         self.log.append(dict(v=v_new, div_near=np.abs(div[near] / g.V[near]).max(),
                              div_far=np.abs(div[~near] / g.V[~near]).max(), h=g.h,
                              force=S.RHO / dt * d @ phi + force, dt=dt))
@@ -156,16 +174,40 @@ def oscillating(per_diameters, sets):
               f"| {time.perf_counter() - start:.0f} s |", flush=True)
 
 
+def swim(resolutions, sets, interior):
+    """scenes/aurelia.toml at n x n nodes (the 20 cm box) with ``sets``: the bell's distance
+    [mm] at the run's end with the SBP step."""
+    path = SCENE.parent / "aurelia.toml"
+    for n in resolutions:
+        start = time.perf_counter()
+        scene = load_scene(path, [*sets, f"domain.resolution=[{n},{n}]"])
+        creature = creature_of(scene)
+        batch = Batch(scene, [creature], "cpu")
+        SbpStep(batch, interior)
+        for _ in range(creature.steps):
+            batch.step()
+        body = batch.bodies.body
+        y = float(body.y.numpy()[0] + body.shift.numpy()[0])
+        status = int(batch.state.status.numpy()[0])
+        print(f"| {200 / n:.3g} mm | {creature.steps} | {1000 * y:.4f} | {status} "
+              f"| {time.perf_counter() - start:.0f} s |", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("coasting", "struck", "oscillating"))
+    ap.add_argument("what", choices=("coasting", "struck", "oscillating", "swim"))
+    ap.add_argument("--interior", choices=("wide", "compact"), default="wide")
     ap.add_argument("--dts", default="0.1,0.025,0.00625")
     ap.add_argument("--grids", default="50,100", help="struck: nodes along the box; "
                     "oscillating: nodes per D")
     ap.add_argument("--set", action="append", default=[])
     a = ap.parse_args(argv)
     print(f"settings: {a.set or 'defaults'}")
-    if a.what == "oscillating":
+    if a.what == "swim":
+        print("| h | steps | distance [mm] | status | wall |")
+        print("| --- | --- | --- | --- | --- |")
+        swim([int(x) for x in a.grids.split(",")], a.set, a.interior)
+    elif a.what == "oscillating":
         print("| per D | nodes | steps | C_d (2.09) | C_i (1.45) | wall |")
         print("| --- | --- | --- | --- | --- | --- |")
         oscillating([int(x) for x in a.grids.split(",")], a.set)
