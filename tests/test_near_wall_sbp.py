@@ -54,6 +54,21 @@ def test_summation_by_parts_and_exact_on_linear_fields(tool, coarse):
     assert g.V.min() > 0.1 * g.h ** 2
 
 
+def test_momentum_exchanged_exactly_and_archimedes(tool, coarse):
+    """A pressure beside the body (random, zero beyond 3 h): the water's momentum change
+    sum_i V_i (G p)_i is exactly minus the body's, sum_q w_q n_q (E p)_q. A linear pressure's
+    force is its gradient times the polygon's area (Archimedes)."""
+    g, P = coarse
+    p = np.where(g.dist < 3 * g.h, np.random.default_rng(5).standard_normal(g.N), 0.0)
+    water = np.array([g.V @ (P.Gx @ p), g.V @ (P.Gy @ p)])
+    wall = (g.w[:, None] * g.nq * (g.E @ p)[:, None]).sum(0)
+    assert np.abs(water - wall).max() < 1e-12 * np.abs(wall).max()
+    a, b = g.poly, g.ends
+    polygon = 0.5 * (a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1]).sum()
+    force = (g.w[:, None] * g.nq * (g.E @ (3.0 * g.x[:, 1] - 2.0 * g.x[:, 0]))[:, None]).sum(0)
+    assert force == pytest.approx(-polygon * np.array([-2.0, 3.0]), rel=1e-10)
+
+
 def test_projection_contracts_and_leaves_no_divergence_beside_the_wall(tool, coarse):
     """Random fields: |P u|_V <= |u|_V (the gain's bound) and V D u** = 0 to round-off within
     2 h of the wall (the stabilisation acts farther than 3 h); the power iteration's gain."""

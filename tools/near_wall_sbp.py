@@ -1,38 +1,44 @@
 """A host prototype of a projection beside the wall that is consistent and a contraction at once:
 a gradient with the summation-by-parts property on the cut lattice, and the divergence its
-adjoint (issue 18, item 2).
+adjoint (issue 18, item 2). tools/sbp_step.py runs it inside the code's step.
 
-    python tools/near_wall_sbp.py check --grids 50,100,200 [--offset 0.37]
-    python tools/near_wall_sbp.py added-mass --grids 50,100,200,400 [--offset 0.37] [--stab C]
+    python tools/near_wall_sbp.py check --grids 50,100,200 [--offset 0.37] [--interior compact]
+    python tools/near_wall_sbp.py added-mass --grids 50,100,200,400 [--offset 0.37] [...]
 
 The cylinder of the coupling cases (D = 5 cm) in the walled 20 cm box, nodes at the cell
-centres of an n x n lattice, the water the nodes outside the cylinder. With V_i a node's volume
-(its cell's water fraction, corrected so that sum V {1, x, y} is exact), the gradient is
-G = V^-1 Q with
+centres of an n x n lattice, the water the nodes outside the body; the box's walls fold the
+lattice as the code's ghosts do (P even across them). The gradient is G = V^-1 Q with
 
-    Q = S + B / 2,   S antisymmetric on the pairs closer than r_e = 2.1 h that the body does
-                     not cut,   B = E^T W N E,
+    Q = S + B / 2,   B = E^T W N E,
 
-E the linear least-squares extrapolation of the nodes to the walls' Gauss points (two on every
-straight panel of the cylinder's polygon and of the box), W their weights and N their normals
-out of the water. S starts from eq. 4's pair weights (h^2 2 w(r) r / (n0 r^2)) and takes the
-smallest correction (weighted by w) for which G is exact on 1, x and y at every node. Then
+E the quadratic least-squares extrapolation of the water nodes to the wall's Gauss points (two
+on every edge of the body's polygon), W their weights, N their normals out of the water, and S
+antisymmetric on the pairs the body does not cut: eq. 4's pair weights (2 h^2 w(r) r / (n0 r^2),
+r_e = 2.1 h) away from the body; within 4 h of it, pairs out to 3.1 h whose weights and the
+nodes' volumes V come from one least-squares problem: G exact on 1, x and y at every node there
+(equality constraints), as close to exact on quadratics as the pairs allow (the rows' second
+moments in the V^-1 norm), plus 0.1 times the weights' change (by 1 / w) and the volumes'
+change from the cells' water fractions. Then
 
-    D u = -V^-1 (Q_x^T u_x + Q_y^T u_y) + V^-1 E^T W (n . u_wall)
+    V D u = -(Q_x^T u_x + Q_y^T u_y) + E^T W (n . u_wall)
 
-is exact on linear fields too (it is G . u plus a penalty on E u - u_wall), and the water's
-momentum changes by exactly the pressure force on the walls: sum V G p = sum_q w n (E p)_q.
-Pressure: K phi = -(V D u*) with K = Q_x^T V^-1 Q_x + Q_y^T V^-1 Q_y + C R^T Omega R, the last
-term penalising p_j - p_i - r.(G_i p + G_j p)/2 on the pairs of nodes farther than 3 h from every
-wall (the collocated lattice's checkerboard); u** = u* - G phi. Since K >= D G's part, the
-projection's gain is at most 1 in the water's energy, and beside the wall, where the penalty
-does not reach, D u** = 0 exactly.
+is exact on linear fields too (it is V G . u plus a penalty on E u - u_wall), and the water's
+momentum changes by exactly minus the pressure force on the body: sum_i V_i (G p)_i =
+sum_q w_q n_q (E p)_q. Pressure: K phi = -(V D u*), u** = u* - G phi, phi = dt p / rho, with K
+symmetric, K >= D G's part and K = D G on the rows within 2 h of the wall, so that the
+projection's gain is at most 1 in the water's energy and D u** = 0 there exactly:
+interior = "wide": K = D G plus a penalty on p_j - p_i - r.(G_i p + G_j p)/2 over the pairs
+farther than 5 h from every wall (the collocated lattice's checkerboard; 70-odd entries a row);
+interior = "compact": D G weighted by chi blended into eq. 9's compact lattice Laplacian
+weighted by 1 - chi (chi = 1 within 5 h of the body, 0 beyond 7 h; 17-23 entries a row).
 
-``check``: the identities to round-off, the gradient's and divergence's error on smooth fields
-within 1 h and 1-3 h of the cylinder, the largest gain of the projection (power iteration in
-the V-norm) and the divergence after projecting a random field at the nodes within 2 h.
-``added-mass``: the cylinder given a unit velocity from rest in one step: m_a = rho d^T K^-1 d
-(d = E^T W n_y on the cylinder), against the panel method's for the same box and centre.
+``check``: the identities' residual, the gradient's, divergence's and D G's error on smooth
+fields within 1 h and 1-3 h of the cylinder (relative to the field's largest value, as
+tools/near_wall_fit.py's), the projection of a gradient field beside the wall at rest (exactly
+phi = p, u** = 0), the largest gain (power iteration in the V-norm) and the divergence left by
+projecting a random field within 2 h. ``added-mass``: the cylinder given a unit velocity from
+rest in one step: m_a = rho d^T K^-1 d (d = E^T W n_y), against the panel method's for the same
+box and polygon.
 """
 
 import argparse
@@ -158,7 +164,6 @@ class Lattice:
         alpha = np.linalg.solve(moments[near].T @ basis, target - moments.T @ vol)
         vol[near] += basis @ alpha
         self.V = vol
-        self.correction = float(np.abs(basis @ alpha).max() / (h * h))
         assert vol.min() > 0, "a node's volume came out negative"
 
     def gauss_points(self):
@@ -275,7 +280,7 @@ def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
 
 
 def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_volume=0.2):
-    """Q_x, Q_y and the volumes V with Q + Q^T = E^T W N E beside the cylinder and
+    """Q_x, Q_y and the volumes V with Q + Q^T = E^T W N E beside the body and
     Q {1, x, y} = V {0, e} at every node within ``band`` h of it (the box's walls are mirror
     folds, as in the code); of those, the one closest to exact on quadratics (the rows' second
     moments in the V^-1 norm), plus mu times the pair weights' change (weighted by 1 / w) and
@@ -392,8 +397,10 @@ class Projection:
             gi, gj, go = self.info["ghosts"]
             re = 2.1
             close = np.linalg.norm(r, axis=1) < re * g.h
-            ri, rj = np.concatenate([I[close], J[close], gi]), np.concatenate([J[close], I[close], gj])
-            dr = np.concatenate([np.linalg.norm(r[close], axis=1)] * 2 + [np.linalg.norm(go, axis=1)])
+            ri = np.concatenate([I[close], J[close], gi])
+            rj = np.concatenate([J[close], I[close], gj])
+            dr = np.concatenate([np.linalg.norm(r[close], axis=1)] * 2
+                                + [np.linalg.norm(go, axis=1)])
             wl = eq2(dr, re * g.h)
             offs = np.array([[1, 0], [1, 1], [2, 0]])
             n0 = eq2(np.linalg.norm(offs, axis=1), re) @ [4, 4, 4]
@@ -444,6 +451,8 @@ class Projection:
 
 
 def field_errors(g: Lattice, P: Projection):
+    """G, D and D G (with the exact Neumann data) on smooth fields at the nodes within 1 h and
+    1-3 h of the cylinder, relative to the field's largest gradient, divergence, Laplacian."""
     k = 2 * np.pi / 0.08
 
     def p_of(z):
@@ -468,12 +477,14 @@ def field_errors(g: Lattice, P: Projection):
     lap = -1.49 * k * k * p
     Lp = -(P.A @ p - P.wall_flux(grad_p(g.q))) / g.V        # D G p with the exact Neumann data
     dist = g.dist
+    scale_g = np.linalg.norm(grad_p(x), axis=1).max()    # as tools/near_wall_fit.py's
+    scale_d, scale_l = np.abs(div_of(x)).max(), np.abs(lap).max()
     out = {}
     for lo, hi in ((0, 1), (1, 3)):
         m = (dist >= lo * g.h) & (dist < hi * g.h)
-        out[f"gradient {lo}-{hi} h"] = np.linalg.norm(gp - grad_p(x), axis=1)[m].max() / k
-        out[f"divergence {lo}-{hi} h"] = np.abs(du - div_of(x))[m].max() / (2 * k)
-        out[f"D G Laplacian {lo}-{hi} h"] = np.abs(Lp - lap)[m].max() / (1.49 * k * k)
+        out[f"gradient {lo}-{hi} h"] = np.linalg.norm(gp - grad_p(x), axis=1)[m].max() / scale_g
+        out[f"divergence {lo}-{hi} h"] = np.abs(du - div_of(x))[m].max() / scale_d
+        out[f"D G Laplacian {lo}-{hi} h"] = np.abs(Lp - lap)[m].max() / scale_l
     return out
 
 
@@ -548,12 +559,12 @@ def main(argv=None):
     ap.add_argument("--interior", choices=("wide", "compact"), default="wide",
                     help="K away from the wall: D G with a checkerboard penalty, or eq. 9's")
     a = ap.parse_args(argv)
-    prev = None
     for n in (int(s) for s in a.grids.split(",")):
         g = Lattice.at_offset(n, a.offset)
         P = Projection(g, a.stab, interior=a.interior)
-        row = {"per D": 2 * g.radius / g.h, "volume corr": g.correction,
-               "SBP residual": P.info["residual"], "largest weight": P.info["largest_weight_0"], "smallest V": P.info["smallest_volume"]}
+        row = {"per D": 2 * g.radius / g.h, "SBP residual": P.info["residual"],
+               "largest weight": P.info["largest_weight_0"],
+               "smallest V": P.info["smallest_volume"], "K entries a row": P.K.nnz / g.N}
         if a.what == "check":
             row.update(field_errors(g, P))
             row.update(manufactured(g, P))
@@ -561,8 +572,7 @@ def main(argv=None):
         else:
             row["added mass"] = added_mass(g, P)
         print(" | ".join(f"{k} {v:.6g}" for k, v in row.items()), flush=True)
-        prev = row
-    return 0 if prev else 1
+    return 0
 
 
 if __name__ == "__main__":
