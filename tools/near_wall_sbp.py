@@ -43,6 +43,7 @@ box and polygon.
 
 import argparse
 import sys
+import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -378,15 +379,18 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
 class Projection:
     """G, D, K and the solve for one lattice."""
 
-    def __init__(self, g: Lattice, stab=1.0, reach=5.0, interior="wide", blend=(5.0, 7.0)):
+    def __init__(self, g: Lattice, stab=1.0, reach=5.0, interior="wide", blend=(5.0, 7.0),
+                 mu=0.1):
         """interior = "wide": K = D G everywhere plus ``stab`` times the checkerboard penalty on
         the pairs farther than ``reach`` h from every wall. interior = "compact": K = Q^T
         diag(chi / V) Q + sum over pairs of (1 - chi_ij) c_ij (e_i - e_j)(e_i - e_j)^T, eq. 9's
         compact lattice Laplacian (c_ij = 4 h^2 w / (lambda n0)) where chi = 0, chi = 1 within
         blend[0] h of the cylinder, 0 beyond blend[1] h, linear between; both symmetric, and
-        K = D G on the rows within 2 h of the wall."""
+        K = D G on the rows within 2 h of the wall. ``mu``: sbp_gradient's."""
         self.g = g
-        self.Qx, self.Qy, self.info = sbp_gradient(g)
+        start = time.perf_counter()
+        self.Qx, self.Qy, self.info = sbp_gradient(g, mu=mu)
+        self.seconds = {"weights": time.perf_counter() - start}
         iv = sp.diags(1 / g.V)
         self.Gx, self.Gy = (iv @ self.Qx).tocsr(), (iv @ self.Qy).tocsr()
         A = self.Qx.T @ iv @ self.Qx + self.Qy.T @ iv @ self.Qy
@@ -429,7 +433,10 @@ class Projection:
         pinned = self.K.tolil()          # K's null space is the constants: pin node 0
         pinned[0, :] = 0
         pinned[0, 0] = 1.0
-        self.lu = umfpack.splu(pinned.tocsc())
+        pinned = pinned.tocsc()
+        start = time.perf_counter()
+        self.lu = umfpack.splu(pinned)
+        self.seconds["factor"] = time.perf_counter() - start
 
     def div_h(self, u):
         """The homogeneous part V D u = -(Q_x^T u_x + Q_y^T u_y)."""
@@ -552,13 +559,26 @@ def added_mass(g: Lattice, P: Projection):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("check", "added-mass"))
+    ap.add_argument("what", choices=("check", "added-mass", "cost"))
     ap.add_argument("--grids", default="50,100,200")
     ap.add_argument("--offset", type=float, default=0.0)
     ap.add_argument("--stab", type=float, default=1.0)
     ap.add_argument("--interior", choices=("wide", "compact"), default="wide",
                     help="K away from the wall: D G with a checkerboard penalty, or eq. 9's")
     a = ap.parse_args(argv)
+    if a.what == "cost":
+        print("| nodes | per D | K entries a row: wide, compact, eq. 9's everywhere | UMFPACK "
+              "factor [s]: the same | the weights' least squares [s] |")
+        print("| --- | --- | --- | --- | --- |")
+        for n in (int(s) for s in a.grids.split(",")):
+            g = Lattice.at_offset(n, a.offset)
+            runs = [Projection(g, interior="wide"), Projection(g, interior="compact"),
+                    Projection(g, interior="compact", blend=(-2.0, -1.0))]
+            print(f"| {n} x {n} | {2 * g.radius / g.h:g} | "
+                  + ", ".join(f"{P.K.nnz / g.N:.1f}" for P in runs) + " | "
+                  + ", ".join(f"{P.seconds['factor']:.3f}" for P in runs)
+                  + f" | {runs[0].seconds['weights']:.2f} |", flush=True)
+        return 0
     for n in (int(s) for s in a.grids.split(",")):
         g = Lattice.at_offset(n, a.offset)
         P = Projection(g, a.stab, interior=a.interior)

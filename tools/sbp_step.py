@@ -1,20 +1,30 @@
 """The summation-by-parts projection of tools/near_wall_sbp.py inside the code's step, on the
-host: for one free rigid cylinder (the coupling cases'), eq. 9's pressure, solve and eq. 8's
-projection are replaced, every step, by
+host, for one body in the walled 20 cm box (the coupling cases' cylinder, the oscillating
+cylinder, the bell): eq. 9's pressure, solve and eq. 8's projection are replaced, every step, by
 
-    (K + rho / M d d^T) phi = Q^T u* - d U*,   u** = u* - G phi,   U** = U* + rho / M d^T phi,
+    K phi = Q^T u* - d_w - d U,   u** = u* - G phi,   p = rho phi / dt,
 
-d = E^T W n_y, U* the body's velocity plus dt / M times the viscous pairs' force, p = rho phi /
-dt; the operators rebuilt at the body's place each step. The placement, the predictor, the
-move, the remap and the record are the code's (issue 18, item 2: a test of the projection in
-time, before it goes on the device).
+d = E^T W n_y (a unit velocity along y), d_w = E^T W (n . w) (the stroke's deformation velocity
+w at the Gauss points, its net flux taken out), U the prescribed velocity or, free, the bordered
+system's U = U* + rho / M d^T phi (U* the body's velocity plus dt / M times the viscous pairs'
+force), solved as phi = phi_a + U phi_b. The operators are rebuilt at the body's place every
+step. The placement, the predictor, the move, the remap and the record are the code's (issue
+18, item 2: the projection in time, before it goes on the device). The scene checks ask
+method.wall_gradient = closed for the increment remap beside a [body]: set it; the gradient it
+names is replaced here.
 
     python tools/sbp_step.py coasting [--dts 0.1,0.025,0.00625] [--set key=value ...]
     python tools/sbp_step.py struck --grids 50,100 [--set ...]
+    python tools/sbp_step.py oscillating --grids 8,12 [--set ...]
+    python tools/sbp_step.py swim --grids 100,150 [--set ...]
 
 ``coasting``: the coupling case (40 x 40, V(2 s) / V1 at each dt; its known answer: the same
-whatever dt). ``struck``: the struck cylinder's first 20 steps of 10 ms: V1, the largest
-divergence after the projection (D u**, h / U) within 2 h of the wall and elsewhere.
+whatever dt). ``struck``: the struck cylinder's first 20 steps of 10 ms (n nodes along the box):
+V1, the largest divergence after the projection (D u**, h / U) within 2 h of the wall and
+elsewhere. ``oscillating``: scenes/validation/cylinder_oscillating.toml at n nodes per D: C_d
+and C_i by Morison's equation over cycles 2 on, from the pressure force d^T phi rho / dt plus
+the viscous pairs'. ``swim``: scenes/aurelia.toml at n x n nodes: the distance at the run's end.
+``--interior wide | compact``: near_wall_sbp's K away from the wall.
 """
 
 import argparse
@@ -40,7 +50,7 @@ class SbpStep:
     """A batch of one cylinder whose pressure, solve and projection phases are the SBP
     projection's, computed here."""
 
-    def __init__(self, batch, interior="wide"):
+    def __init__(self, batch, interior="wide", mu=0.1):
         scene = batch.scene
         if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX) or len(
                 set(scene.domain.resolution)) != 1:
@@ -52,7 +62,7 @@ class SbpStep:
         self.motion = getattr(batch.bodies, "motion", None)
         self.prescribed = self.motion is not None and int(self.motion.prescribed.numpy()[0])
         self.log = []
-        self.interior = interior
+        self.interior, self.mu = interior, mu
         names = [name for name, _ in batch.phases]
         first, proj = names.index("pressure"), names.index("projection")
         keep_ghosts = batch.phases[proj][1][-2:]     # ghost_vectors(u**) and eq. 7's div
@@ -83,7 +93,7 @@ class SbpStep:
         circle = radii.std() < 1e-9 * radii.mean()
         g = S.Lattice(self.n, centre, polygon=contour, water=active,
                       radius=float(radii.mean()) if circle else None)
-        P = S.Projection(g, interior=self.interior)
+        P = S.Projection(g, interior=self.interior, mu=self.mu)
         u_star = w.u_star.numpy()[0]
         us = u_star[:N][active]
         dt, M = float(w.dt.numpy()[0]), float(body.mass.numpy()[0])
@@ -119,13 +129,13 @@ class SbpStep:
                              force=S.RHO / dt * d @ phi + force, dt=dt))
 
 
-def coasting(dts, sets):
+def coasting(dts, sets, interior):
     out = []
     for dt in dts:
         start = time.perf_counter()
         steps = int(round(2.0 / dt))
         batch = cc._cylinder(SCENE, (40, 40), dt, steps, cc.V0, sets)
-        sbp = SbpStep(batch)
+        sbp = SbpStep(batch, interior)
         for _ in range(steps):
             batch.step()
         v = [e["v"] for e in sbp.log]
@@ -136,10 +146,10 @@ def coasting(dts, sets):
     return out
 
 
-def struck(grids, sets):
+def struck(grids, sets, interior):
     for n in grids:
         batch = cc._cylinder(SCENE, (n, n), 0.01, 20, cc.V0, sets)
-        sbp = SbpStep(batch)
+        sbp = SbpStep(batch, interior)
         for _ in range(20):
             batch.step()
         log = sbp.log
@@ -150,7 +160,7 @@ def struck(grids, sets):
               f"{max(e['div_far'] for e in log) * h / speed:.4f} |", flush=True)
 
 
-def oscillating(per_diameters, sets):
+def oscillating(per_diameters, sets, interior):
     """scenes/validation/cylinder_oscillating.toml at ``per_diameters``: C_d and C_i of
     Morison's equation over cycles 2 on, from the force the SBP step gives (pressure d^T phi
     rho / dt plus the viscous pairs')."""
@@ -162,7 +172,7 @@ def oscillating(per_diameters, sets):
         scene = load_scene(path, [*sets, f"domain.resolution=[{n},{n}]"])
         creature = creature_of(scene)
         batch = Batch(scene, [creature], "cpu")
-        sbp = SbpStep(batch)
+        sbp = SbpStep(batch, interior)
         for _ in range(creature.steps):
             batch.step()
         log = sbp.log
@@ -174,7 +184,7 @@ def oscillating(per_diameters, sets):
               f"| {time.perf_counter() - start:.0f} s |", flush=True)
 
 
-def swim(resolutions, sets, interior):
+def swim(resolutions, sets, interior, mu=0.1):
     """scenes/aurelia.toml at n x n nodes (the 20 cm box) with ``sets``: the bell's distance
     [mm] at the run's end with the SBP step."""
     path = SCENE.parent / "aurelia.toml"
@@ -183,7 +193,7 @@ def swim(resolutions, sets, interior):
         scene = load_scene(path, [*sets, f"domain.resolution=[{n},{n}]"])
         creature = creature_of(scene)
         batch = Batch(scene, [creature], "cpu")
-        SbpStep(batch, interior)
+        SbpStep(batch, interior, mu)
         for _ in range(creature.steps):
             batch.step()
         body = batch.bodies.body
@@ -197,6 +207,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("what", choices=("coasting", "struck", "oscillating", "swim"))
     ap.add_argument("--interior", choices=("wide", "compact"), default="wide")
+    ap.add_argument("--mu", type=float, default=0.1,
+                    help="swim: the weights' change penalty of near_wall_sbp.sbp_gradient")
     ap.add_argument("--dts", default="0.1,0.025,0.00625")
     ap.add_argument("--grids", default="50,100", help="struck: nodes along the box; "
                     "oscillating: nodes per D")
@@ -206,19 +218,19 @@ def main(argv=None):
     if a.what == "swim":
         print("| h | steps | distance [mm] | status | wall |")
         print("| --- | --- | --- | --- | --- |")
-        swim([int(x) for x in a.grids.split(",")], a.set, a.interior)
+        swim([int(x) for x in a.grids.split(",")], a.set, a.interior, a.mu)
     elif a.what == "oscillating":
         print("| per D | nodes | steps | C_d (2.09) | C_i (1.45) | wall |")
         print("| --- | --- | --- | --- | --- | --- |")
-        oscillating([int(x) for x in a.grids.split(",")], a.set)
+        oscillating([int(x) for x in a.grids.split(",")], a.set, a.interior)
     elif a.what == "coasting":
         print("| dt [s] | steps | V(2 s) / V1 | min, max V / V1 | wall |")
         print("| --- | --- | --- | --- | --- |")
-        coasting([float(x) for x in a.dts.split(",")], a.set)
+        coasting([float(x) for x in a.dts.split(",")], a.set, a.interior)
     else:
         print("| per D | V1 [m/s] | max D u** h / U within 2 h | elsewhere |")
         print("| --- | --- | --- | --- |")
-        struck([int(x) for x in a.grids.split(",")], a.set)
+        struck([int(x) for x in a.grids.split(",")], a.set, a.interior)
     return 0
 
 
