@@ -101,3 +101,16 @@ def test_added_mass_and_manufactured_projection_converge_at_second_order(tool, c
                 tool.manufactured(fine_g, fine)["pressure 0-3 h"]]
     assert pressure[1] < 0.01
     assert np.log2(pressure[0] / pressure[1]) >= 1.5
+
+
+def test_compact_interior_keeps_the_projection_exact_beside_the_wall(tool, coarse):
+    """K = D G within 5 h blended into eq. 9's compact Laplacian by 7 h: symmetric, about 23
+    entries a row at 12.5 per D (D G's own: 66), no divergence within 2 h, a gain not above 1
+    (measured: the blend is not a proof), the added mass still +2.7%."""
+    g, _ = coarse
+    P = tool.Projection(g, interior="compact")
+    assert abs(P.K - P.K.T).max() < 1e-12
+    assert P.K.nnz / g.N < 25
+    largest, beside, _ = tool.gain(g, P, iterations=60)
+    assert largest <= 1 + 1e-9 and beside < 1e-10
+    assert 0.02 < tool.added_mass(g, P) < 0.035
