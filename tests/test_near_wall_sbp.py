@@ -71,7 +71,7 @@ def test_momentum_exchanged_exactly_and_archimedes(tool, coarse):
 
 def test_projection_contracts_and_leaves_no_divergence_beside_the_wall(tool, coarse):
     """Random fields: |P u|_V <= |u|_V (the gain's bound) and V D u** = 0 to round-off within
-    2 h of the wall (the stabilisation acts farther than 3 h); the power iteration's gain."""
+    2 h of the wall (the checkerboard penalty acts beyond 5 h); the power iteration's gain."""
     g, P = coarse
     rng = np.random.default_rng(7)
     weight = np.sqrt(g.V)[:, None]

@@ -47,14 +47,15 @@ SCENE = Path(__file__).resolve().parents[1] / "scenes" / "still_water.toml"
 
 
 class SbpStep:
-    """A batch of one cylinder whose pressure, solve and projection phases are the SBP
-    projection's, computed here."""
+    """A batch of one body whose pressure, solve and projection phases are the SBP
+    projection's, computed here every step (its log: the body's velocity, the divergence left,
+    the force)."""
 
     def __init__(self, batch, interior="wide", mu=0.1):
         scene = batch.scene
         if batch.B != 1 or tuple(scene.domain.size) != (S.BOX, S.BOX) or len(
                 set(scene.domain.resolution)) != 1:
-            raise SystemExit("one cylinder in the 20 cm box only")
+            raise SystemExit("one body in the 20 cm box, square cells, only")
         if any(batch.model.grid.periodic) or np.any(np.asarray(batch.model.force) != 0):
             raise SystemExit("a walled box without body force only")
         self.batch, self.n = batch, scene.domain.resolution[0]
@@ -130,6 +131,7 @@ class SbpStep:
 
 
 def coasting(dts, sets, interior):
+    """The coupling cases' coasting cylinder at each dt: V(2 s) / V1 and its range."""
     out = []
     for dt in dts:
         start = time.perf_counter()
@@ -147,6 +149,7 @@ def coasting(dts, sets, interior):
 
 
 def struck(grids, sets, interior):
+    """The struck cylinder's first 20 steps of 10 ms at n x n nodes: V1 and the divergence."""
     for n in grids:
         batch = cc._cylinder(SCENE, (n, n), 0.01, 20, cc.V0, sets)
         sbp = SbpStep(batch, interior)
@@ -210,7 +213,7 @@ def main(argv=None):
     ap.add_argument("--mu", type=float, default=0.1,
                     help="swim: the weights' change penalty of near_wall_sbp.sbp_gradient")
     ap.add_argument("--dts", default="0.1,0.025,0.00625")
-    ap.add_argument("--grids", default="50,100", help="struck: nodes along the box; "
+    ap.add_argument("--grids", default="50,100", help="struck, swim: nodes along the box; "
                     "oscillating: nodes per D")
     ap.add_argument("--set", action="append", default=[])
     a = ap.parse_args(argv)
