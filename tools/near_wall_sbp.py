@@ -241,8 +241,9 @@ class Lattice:
 
 
 def pairs(g: Lattice, re=2.1, reach=2.1):
-    """The uncut pairs (i, j) of water nodes closer than re h, each once, with their offsets
-    x_j - x_i; and the box's mirror ghosts (i, the real node a ghost copies, offset): the box's
+    """The uncut pairs (i, j) of water nodes closer than max(re, reach) h, each once, with their
+    offsets x_j - x_i (sbp_gradient keeps those beyond re h beside the body only); and, within
+    re h, the box's mirror ghosts (i, the real node a ghost copies, offset): the box's
     walls fold the lattice as the code's ghosts do (P even across them)."""
     I, J, Gi, Gj, Go = [], [], [], [], []
     n = g.n
