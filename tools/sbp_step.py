@@ -102,7 +102,8 @@ class SbpStep:
         force = float(w.acc.numpy()[0, ACC_VISCOUS_Y]) if self.viscous else 0.0
         u_body = v_old + dt * force / M
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
-        d_shape = P.wall_flux(self.deformation(g, dt))
+        shape = self.deformation(g, dt)
+        d_shape = P.wall_flux(shape)
         phi_a, phi_b = P.solve(-P.div_h(us) - d_shape), P.solve(-d)
         r = S.RHO / M
         if self.prescribed:
@@ -127,7 +128,8 @@ class SbpStep:
         near = g.dist < 2 * g.h
         self.log.append(dict(v=v_new, div_near=np.abs(div[near] / g.V[near]).max(),
                              div_far=np.abs(div[~near] / g.V[~near]).max(), h=g.h,
-                             force=S.RHO / dt * d @ phi + force, dt=dt))
+                             force=S.RHO / dt * d @ phi + force, dt=dt,
+                             wall_speed=abs(v_new) + np.linalg.norm(shape, axis=1).max()))
 
 
 def coasting(dts, sets, interior):
@@ -189,20 +191,23 @@ def oscillating(per_diameters, sets, interior):
 
 def swim(resolutions, sets, interior, mu=0.1):
     """scenes/aurelia.toml at n x n nodes (the 20 cm box) with ``sets``: the bell's distance
-    [mm] at the run's end with the SBP step."""
+    [mm] at the run's end with the SBP step, and the largest divergence it left within 2 h of
+    the wall (h / U, U the wall's largest speed: the body's plus the deformation's)."""
     path = SCENE.parent / "aurelia.toml"
     for n in resolutions:
         start = time.perf_counter()
         scene = load_scene(path, [*sets, f"domain.resolution=[{n},{n}]"])
         creature = creature_of(scene)
         batch = Batch(scene, [creature], "cpu")
-        SbpStep(batch, interior, mu)
+        sbp = SbpStep(batch, interior, mu)
         for _ in range(creature.steps):
             batch.step()
-        body = batch.bodies.body
+        body, log = batch.bodies.body, sbp.log
+        speed = max(e["wall_speed"] for e in log)
+        div = max(e["div_near"] for e in log) * log[0]["h"] / speed
         y = float(body.y.numpy()[0] + body.shift.numpy()[0])
         status = int(batch.state.status.numpy()[0])
-        print(f"| {200 / n:.3g} mm | {creature.steps} | {1000 * y:.4f} | {status} "
+        print(f"| {200 / n:.3g} mm | {creature.steps} | {1000 * y:.4f} | {div:.1e} | {status} "
               f"| {time.perf_counter() - start:.0f} s |", flush=True)
 
 
@@ -219,8 +224,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     print(f"settings: {a.set or 'defaults'}")
     if a.what == "swim":
-        print("| h | steps | distance [mm] | status | wall |")
-        print("| --- | --- | --- | --- | --- |")
+        print("| h | steps | distance [mm] | max D u** h / U within 2 h | status | wall |")
+        print("| --- | --- | --- | --- | --- | --- |")
         swim([int(x) for x in a.grids.split(",")], a.set, a.interior, a.mu)
     elif a.what == "oscillating":
         print("| per D | nodes | steps | C_d (2.09) | C_i (1.45) | wall |")
