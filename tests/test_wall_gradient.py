@@ -4,6 +4,7 @@ largest gain beside the wall (above one with the cut gradient, not with the clos
 coasting cylinder whose answer then no longer depends on the number of steps, and the
 refusals (the viscous pairs that hold the no-slip with it: tests/test_wall_viscosity.py)."""
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from jellywarp.batch import Batch, Creature
 from jellywarp.scene import SceneError, load_scene
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
+TOOLS = SCENES.parent / "tools"
 R, V0 = 0.025, 0.01
 CLOSED = ("method.wall_gradient=closed", "method.remap=mls2_increment",
           "method.wall_viscosity=pairs")
@@ -29,23 +31,11 @@ def _cylinder(n, dt, steps, sets=()):
 
 
 def _projection(batch):
-    """u* -> u** of the step under way (the pressure, its solve and the projection), as a
-    function of the real nodes' u*: the accumulators zeroed each time, as placement does."""
-    w, N = batch.work, batch.N
-    names = [name for name, _ in batch.phases]
-    phases = batch.phases[names.index("pressure"):names.index("projection") + 1]
-    ghosts = batch.phases[names.index("predictor")][1][-1]
-    base = w.u_star.numpy().copy()
-
-    def project(du):
-        u = base.copy()
-        u[0, :N] += du
-        w.u_star.assign(u)
-        ghosts()
-        w.acc.zero_()
-        batch._run(phases)
-        return w.u_proj.numpy()[0, :N].copy()
-    return project
+    """u* -> u** of the step under way: tools/near_wall_fit.py's projection_map."""
+    spec = importlib.util.spec_from_file_location("near_wall_fit", TOOLS / "near_wall_fit.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool.projection_map(batch)
 
 
 def test_wall_gradient_against_numpy():

@@ -328,11 +328,10 @@ def divergence(n: int, sets=()) -> dict:
                 record=record * scale)
 
 
-def gain(sets=(), iterations: int = 150) -> tuple:
-    """The projection's largest gain beside the coasting cylinder after ``iterations`` power
-    iterations, and the share of its mode within 2 h of the contour."""
-    batch = cc._cylinder(SCENE, (40, 40), 6.25e-3, 3, cc.V0, sets)
-    batch.advance_to("predictor")
+def projection_map(batch):
+    """u* -> u** of the step under way (the pressure, its solve and the projection), as a
+    function of the real nodes' u* (added to the step's own): the accumulators zeroed each
+    time, as placement does. tests/test_wall_gradient.py uses it too."""
     w, n = batch.work, batch.N
     names = [name for name, _ in batch.phases]
     phases = batch.phases[names.index("pressure"):names.index("projection") + 1]
@@ -347,7 +346,16 @@ def gain(sets=(), iterations: int = 150) -> tuple:
         w.acc.zero_()
         batch._run(phases)
         return w.u_proj.numpy()[0, :n].copy()
+    return project
 
+
+def gain(sets=(), iterations: int = 150) -> tuple:
+    """The projection's largest gain beside the coasting cylinder after ``iterations`` power
+    iterations, and the share of its mode within 2 h of the contour."""
+    batch = cc._cylinder(SCENE, (40, 40), 6.25e-3, 3, cc.V0, sets)
+    batch.advance_to("predictor")
+    n = batch.N
+    project = projection_map(batch)
     water = batch.bodies.active.numpy()[0] == 1
     near = batch.bodies.distance.numpy()[0] < 2 * 0.2 / 40
     zero = project(np.zeros((n, 2)))
