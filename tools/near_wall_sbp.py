@@ -164,7 +164,8 @@ class Lattice:
         moments = np.stack([np.ones(self.N), self.x[:, 0], self.x[:, 1]], 1)
         alpha = np.linalg.solve(moments[near].T @ basis, target - moments.T @ vol)
         vol[near] += basis @ alpha
-        self.V = vol
+        self.water_volume = vol        # sbp_gradient's start; self.V its least-squares volumes
+        self.V = vol.copy()
         assert vol.min() > 0, "a node's volume came out negative"
 
     def gauss_points(self):
@@ -312,7 +313,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
     m2 = np.stack([rho[:, 0] ** 2, rho[:, 0] * rho[:, 1], rho[:, 1] ** 2], 1)
     C = pair_matrix(fi, fj, X[fj], -X[fi], slot, shape)
     C2 = pair_matrix(fi, fj, m2, -m2, slot, shape)
-    v0 = g.V[rows_c] / (h * h)
+    v0 = g.water_volume[rows_c] / (h * h)
     w2 = sp.diags(np.repeat(1 / v0, 3))
     H1 = (C2.T @ w2 @ C2 + mu * sp.diags(1 / w_free[free]))
     # unknowns [delta_x, delta_y, v]; constraints C delta_a - v e_a = b_a
@@ -330,18 +331,22 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
                                    + xi[:, 1] * qx[:, 0], 2 * xi[:, 1] * qx[:, 1]], 1)
                 + sq * q1[:, None])[rows_c].ravel()
 
+    def assemble(s, a):
+        """Q_a in units of h from the pair weights s (S_ij = s, S_ji = -s), the box's mirror
+        ghosts and the wall's term B / 2."""
+        ghost = 2 * h * eq2(dg, re * h) * go[:, a] / (n0 * dg * dg)
+        return sp.csr_matrix((np.concatenate([s, -s, ghost]),
+                              (np.concatenate([I, J, gi]), np.concatenate([J, I, gj]))),
+                             shape=(g.N, g.N)) + 0.5 * (g.E.T @ sp.diags(g.w * g.nq[:, a])
+                                                        @ g.E) / h
+
     base, grad_rhs, b = [], [], []
     for a in range(2):
         s0 = 2 * h * w * r[:, a] / (n0 * d * d)      # eq. 4's pair weight; Q in units of h
-        ghost = 2 * h * eq2(dg, re * h) * go[:, a] / (n0 * dg * dg)
-        fixed = sp.csr_matrix((np.concatenate([s0 * ~free, -s0 * ~free, ghost]),
-                               (np.concatenate([I, J, gi]), np.concatenate([J, I, gj]))),
-                              shape=(g.N, g.N)) + 0.5 * (g.E.T @ sp.diags(g.w * g.nq[:, a])
-                                                         @ g.E) / h
-        base.append((s0, fixed, moment_of(fixed)))
+        fixed = assemble(np.where(free, 0.0, s0), a)
+        base.append(s0)
         b.append(-(fixed @ X)[rows_c].ravel())
-        moment = base[-1][2]
-        grad_rhs.append(-(C2.T @ (w2 @ moment)) + mu * s0[free] / w_free[free])
+        grad_rhs.append(-(C2.T @ (w2 @ moment_of(fixed))) + mu * s0[free] / w_free[free])
     eps = 1e-12
     for _ in range(6):     # volumes pulled up to a floor where the least squares drove them low
         Hfull = sp.block_diag([H1, H1, sp.diags(nu_v)])
@@ -358,21 +363,15 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
         nu_v[low], floor[low] = 1e4, min_volume * v0[low] * 1.5
     info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
                 pairs=(I, J, r, w), ghosts=(gi, gj, go))
-    V = g.V.copy()
+    V = g.water_volume.copy()
     V[rows_c] = sol[2 * nf:n_un] * h * h
-    info["volume_change"] = float(np.abs(V - g.V).max() / (h * h))
     info["smallest_volume"] = float(V.min() / (h * h))
     out = []
     for a in range(2):
-        s0, fixed, moment = base[a]
-        s = np.where(free, 0.0, s0)
+        s = np.where(free, 0.0, base[a])
         s[free] = sol[a * nf:(a + 1) * nf]
-        info[f"largest_weight_{a}"] = float(np.abs(s).max() / np.abs(s0).max())
-        info[f"quadratic_{a}"] = float(np.abs((moment + C2 @ s[free]) / np.repeat(v0, 3)).max())
-        pair = sp.csr_matrix((np.concatenate([s * free, -s * free]),
-                              (np.concatenate([I, J]), np.concatenate([J, I]))),
-                             shape=(g.N, g.N))
-        out.append(((fixed + pair) * h).tocsr())
+        info[f"largest_weight_{a}"] = float(np.abs(s).max() / np.abs(base[a]).max())
+        out.append((assemble(s, a) * h).tocsr())
     g.V = V
     return out[0], out[1], info
 
@@ -417,7 +416,6 @@ class Projection:
                                shape=(g.N, g.N))
             self.K = (self.Qx.T @ sp.diags(chi / g.V) @ self.Qx
                       + self.Qy.T @ sp.diags(chi / g.V) @ self.Qy + Lc).tocsc()
-            self.chi = chi
         else:
             far = (g.wall_distance[I] > reach * g.h) & (g.wall_distance[J] > reach * g.h)
             I, J, r, w = I[far], J[far], r[far], w[far]
