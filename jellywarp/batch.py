@@ -18,7 +18,7 @@ the phases they take part in:
     pressure     eq. 9's right sides (with the body's wall flux)
     factor       eq. 9's factorizations (a body's, every step; the water's, once per run)
     solve        its back-substitutions and residuals
-    pressure     the body's implicit velocity; P = P_a + V P_b
+    pressure     the body's implicit velocity; P = P_a + V P_b (pressure_rows = sbp: jellywarp.sbp)
     projection   u** = u* - dt/rho <grad P>, div u**                               (eqs. 4, 8)
     move         the body's force and move, the particles' move with reflection off the walls
                  and the body, the body's wall samples
@@ -50,6 +50,7 @@ from jellywarp.kernels import remap as KR
 from jellywarp.kernels import sparse as KS
 from jellywarp.kernels.layout import NUM_ACC, NUM_FLUID_FIELDS
 from jellywarp.kernels.structs import BoxWalls, Progress
+from jellywarp.sbp.step import install as install_sbp
 from jellywarp.scene import Scene
 from jellywarp.solvers import make_solver
 from jellywarp.state import State, read_state, write_state
@@ -192,6 +193,8 @@ class Batch:
         self.setup_timings["factor"] = time.perf_counter() - t1
         self._initial_state()
         self.phases = self._phases()
+        if scene.method.pressure_rows == "sbp":   # eq. 9's rows replaced: jellywarp.sbp.step
+            self.phases = install_sbp(self, self.phases)
         # device actions of a step, the solver's aside (the same for every B)
         self.launches = sum(len(actions) for name, actions in self.phases
                             if name not in ("factor", "solve"))
@@ -369,7 +372,6 @@ class Batch:
         last = len(names) - 1 - names[::-1].index(phase)
         self._run(self.phases[: last + 1])
 
-    # ---------------------------------------------------------------------------- checkpoints
     def checkpoint(self, b: int) -> dict:
         """Creature b's whole state between steps (host copies): with it a batch of one goes on
         exactly as if it had never stopped."""
@@ -383,7 +385,6 @@ class Batch:
         if "steps_taken" in values:
             self.steps_taken = int(values["steps_taken"])
 
-    # ---------------------------------------------------------------------------- read-back
     def progress(self) -> dict:
         """Per creature: status, fault, fault value and steps run (host copies)."""
         s = self.state

@@ -1,8 +1,8 @@
-"""tools/near_wall_sbp.py (issue 18, item 2): the host prototype of a summation-by-parts
-gradient beside the cut cylinder and its adjoint divergence. The identities hold to round-off,
-both operators are exact on linear fields, the projection does not amplify in the water's
-energy and leaves no divergence beside the wall, and the added mass and a manufactured
-projection converge at second order."""
+"""jellywarp.sbp (method.pressure_rows = "sbp", issue 18, item 2) on the cut cylinder of
+tools/near_wall_sbp.py: the summation-by-parts gradient and its adjoint divergence. The
+identities hold to round-off, both operators are exact on linear fields, the projection does
+not amplify in the water's energy and leaves no divergence beside the wall, and the added mass
+and a manufactured projection converge at second order."""
 
 import importlib.util
 import sys
@@ -27,8 +27,8 @@ def tool():
 @pytest.fixture(scope="module")
 def coarse(tool):
     """12.5 nodes per D, the centre off the lattice's symmetry."""
-    g = tool.Lattice.at_offset(50, 0.37)
-    return g, tool.Projection(g)
+    g = tool.cylinder(50, 0.37)
+    return g, tool.Projection(g, interior="wide")
 
 
 def test_summation_by_parts_and_exact_on_linear_fields(tool, coarse):
@@ -92,8 +92,8 @@ def test_added_mass_and_manufactured_projection_converge_at_second_order(tool, c
     the pressure of a projected gradient field within 3 h of the wall 2.8%, 0.34% (order 3):
     both orders >= 1.5."""
     g, P = coarse
-    fine_g = tool.Lattice.at_offset(100, 0.37)
-    fine = tool.Projection(fine_g)
+    fine_g = tool.cylinder(100, 0.37)
+    fine = tool.Projection(fine_g, interior="wide")
     errors = [tool.added_mass(g, P), tool.added_mass(fine_g, fine)]
     assert 0 < errors[1] < 0.01
     assert np.log2(errors[0] / errors[1]) >= 1.5

@@ -68,6 +68,14 @@ STUDY = {
                                  "C_d and C_i within 3% on the two finest grids"),
     "towed_re20_extrapolated": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "towed_re40_extrapolated": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
+    "added_mass_sbp": ((50, 70, 100, 140, 200), (25, 50),
+                       "order >= 1.5 (fitted over the grids), the finest grid the closest"),
+    "coasting_sbp": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
+    "divergence_cylinder_sbp": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
+    "momentum_cylinder_sbp": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
+    "oscillating_sbp": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
+    "towed_re20_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
+    "towed_re40_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
 }
 
 
@@ -113,6 +121,8 @@ VARIANTS = {"_closed_pairs": ["method.wall_gradient=closed", "method.remap=mls2_
             "_linear": ["method.wall_interpolation=linear"],
             "_neumann": ["method.wall_interpolation=neumann"],
             "_fit": ["method.pressure_rows=fit"],
+            "_sbp": ["method.pressure_rows=sbp", "method.inactive_band=0.01",
+                     "method.remap=mls2_increment", "method.wall_viscosity=extrapolated"],
             "_pairs": ["method.wall_viscosity=pairs"],
             "_extrapolated": ["method.wall_viscosity=extrapolated"]}
 

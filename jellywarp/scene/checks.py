@@ -182,6 +182,22 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
                          "spare on each side")
 
 
+def check_sbp(scene: Scene) -> None:
+    """What method.pressure_rows = sbp (jellywarp.sbp) needs: the cut coupling, square cells
+    and no body force (the box walls' hydrostatic pressure is not yet in its rows); the body
+    itself the batch asks for."""
+    if scene.method.coupling != "cut":
+        raise SceneError("method.pressure_rows = \"sbp\" is a treatment beside a cut body: it "
+                         "needs method.coupling = \"cut\"")
+    (lx, ly), (nx, ny) = scene.domain.size, scene.domain.resolution
+    if abs(lx / nx - ly / ny) > 1e-9 * lx / nx:
+        raise SceneError(f"method.pressure_rows = \"sbp\" needs square cells: domain.size / "
+                         f"domain.resolution gives {lx / nx:g} x {ly / ny:g} m")
+    if any(f != 0 for f in scene.fluid.body_force):
+        raise SceneError("method.pressure_rows = \"sbp\" does not yet carry the walls' "
+                         "hydrostatic pressure: fluid.body_force must be [0, 0]")
+
+
 def check_coupling(scene: Scene) -> None:
     """What method.coupling = penalization, method.remap = mls2_increment,
     method.projection = reflect and method.pressure_rows = fit can hold: a rigid body the grid
@@ -203,15 +219,19 @@ def check_coupling(scene: Scene) -> None:
                              "fluid.body_force along y: its weight and buoyancy would be "
                              "reflected with the pressure; set method.projection = \"project\"")
     if (m.remap == "mls2_increment" and m.coupling == "cut" and (b or scene.bell)
-            and (m.wall_gradient != "closed" or m.wall_viscosity == "remap")):
+            and ((m.wall_gradient != "closed" and m.pressure_rows != "sbp")
+                 or m.wall_viscosity == "remap")):
         raise SceneError("method.remap = \"mls2_increment\" beside a cut body needs "
-                         "method.wall_gradient = \"closed\" (with the cut gradient, or with "
+                         "method.wall_gradient = \"closed\" or method.pressure_rows = \"sbp\" "
+                         "(with the cut gradient, or with "
                          "method.pressure_rows = \"fit\", the projection amplifies modes by "
                          "the wall, which only the plain fit's smoothing damps) and "
                          "method.wall_viscosity = \"pairs\" or "
                          "\"extrapolated\" (particles at rest keep their velocity, so only "
                          "the viscous pairs hold the no-slip): docs/validation.md, \"The "
                          "projection beside the wall\"")
+    if m.pressure_rows == "sbp":
+        check_sbp(scene)
     if m.pressure_rows == "fit" and (m.coupling != "cut" or m.wall_interpolation != "shepard"
                                      or m.wall_gradient != "cut"):
         raise SceneError("method.pressure_rows = \"fit\" takes the divergence, the gradient and "

@@ -81,7 +81,20 @@ class Method:
                               "weighted least-squares quadratic through the kept neighbours and "
                               "the wall's dP/dn = rho/dt (u* - W).n, the divergence and eq. 8's "
                               "gradient there and the wall pressure from fits too; not with the "
-                              "increment remap)", choices=("cut", "fit"))
+                              "increment remap) or sbp (summation by parts on the cut "
+                              "lattice, host NumPy/SciPy: a gradient exact on linear fields whose "
+                              "negative adjoint is the divergence, the wall's term closing the "
+                              "cut pairs, so that the projection leaves no divergence beside the "
+                              "wall and amplifies no mode; its own pressure matrix, divergence, "
+                              "gradient and wall force; jellywarp.sbp)",
+                              choices=("cut", "fit", "sbp"))
+    sbp_interior: str = _key("compact", "with method.pressure_rows = sbp: its pressure matrix "
+                             "away from the wall: compact (blended into eq. 9's lattice "
+                             "Laplacian from 5 to 7 spacings off the body) or wide (D G with a "
+                             "checkerboard penalty)", choices=("compact", "wide"))
+    sbp_weight_penalty: float = _key(0.1, "with method.pressure_rows = sbp: the least-squares "
+                                     "weight of the pair weights' change from eq. 4's beside "
+                                     "the body", lo=0.0, lo_open=True, hi=10.0)
     body_wall: str = _key("no_slip", "a body's wall in the remap: no_slip (its wall elements are "
                           "samples of the wall's velocity) or slip (no samples: only the normal "
                           "velocity is held, by the pressure's wall flux)",
