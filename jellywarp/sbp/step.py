@@ -33,6 +33,7 @@ class SbpProjection:
                            else np.zeros(batch.B, int))
         self.velocity = self.motion.velocity.numpy() if self.motion is not None else None
         self.held = [()] * batch.B          # each creature's floored volumes (cells)
+        self.last = [None] * batch.B        # each creature's last Projection (to inspect)
         self.log = []
 
     def deformation(self, b, g, step, dt):
@@ -87,7 +88,7 @@ class SbpProjection:
                     radius=float(radii.mean()) if circle else None,
                     centre=centre if circle else None, periodic=grid.periodic)
         P = Projection(g, interior=self.interior, mu=self.mu, held=self.held[b])
-        self.held[b] = P.info["held"]
+        self.held[b], self.last[b] = P.info["held"], P
         rho = scene.fluid.density
         us = u_star[:N][active]
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))

@@ -1,0 +1,81 @@
+"""method.pressure_rows = "sbp" in the step (jellywarp.sbp.step): the struck cylinder keeps the
+panel method's added mass, leaves no divergence beside its wall, and in a box periodic both
+ways the projection's momentum exchange between water and body is exact; the scenes it cannot
+take are refused naming the key."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jellywarp.batch import Batch
+from jellywarp.kernels.layout import ACC_VISCOUS_Y
+from jellywarp.reports import coupling_cases as C
+from jellywarp.scene import SceneError, load_scene
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+SBP = ["method.pressure_rows=sbp", "method.inactive_band=0.01", "method.remap=mls2_increment",
+       "method.wall_viscosity=extrapolated"]
+
+
+def test_struck_cylinder_added_mass_and_no_divergence_beside_the_wall():
+    """12.5 nodes per D: the first step's velocity within 2% of M V0 / (M + m_a), m_a the
+    panel method's; over three steps D u** = 0 within 2 h of the wall (to round-off), and the
+    record's divergence after the projection is this projection's."""
+    batch = C._cylinder(SCENES / "still_water.toml", (50, 50), 0.01, 3, C.V0, SBP)
+    for _ in range(3):
+        batch.step()
+    log = batch.sbp.log
+    mass = float(batch.bodies.body.mass.numpy()[0])
+    v1 = mass * C.V0 / (mass + C.box_added_mass())
+    assert log[0]["v"] == pytest.approx(v1, rel=0.02)
+    h = log[0]["h"]
+    assert max(e["div_near"] for e in log) * h / C.V0 < 1e-10
+    assert 1e-6 < max(e["div_far"] for e in log) * h / C.V0 < 0.02   # K != D G away from it
+    div = batch.work.div_after.numpy()[0, :batch.N]
+    assert np.abs(div).max() == pytest.approx(max(log[-1]["div_near"], log[-1]["div_far"]))
+
+
+def test_momentum_exchanged_exactly_in_a_periodic_box():
+    """A free cylinder struck to V0 in a box periodic both ways: the projection changes the
+    water's momentum, rho sum_i V_i (u**_i - u*_i), by exactly minus what it gives the body,
+    M (V - V*) (V* its velocity before the pressure acts); along x, where the body is held,
+    minus the wall pressure's force on it."""
+    sets = ["domain.size=[0.2,0.4]", "domain.periodic=[true,true]", *SBP]
+    batch = C._cylinder(SCENES / "still_water.toml", (25, 50), 0.04, 1, C.V0, sets,
+                        centre=(0.1, 0.1))
+    body, w, N = batch.bodies.body, batch.work, batch.N
+    v_before = float(body.v.numpy()[0])
+    batch.advance_to("solve")
+    P = batch.sbp.last[0]
+    active = batch.bodies.active.numpy()[0, :N] == 1
+    du = (w.u_proj.numpy()[0, :N] - w.u_star.numpy()[0, :N])[active]
+    mass, dt = float(body.mass.numpy()[0]), float(w.dt.numpy()[0])
+    viscous = float(w.acc.numpy()[0, ACC_VISCOUS_Y])
+    v_new = float(body.v_implicit.numpy()[0])
+    water = 1000.0 * P.g.V @ du[:, 1]
+    given = mass * (v_new - v_before - dt * viscous / mass)
+    assert abs(given) > 0.1 * mass * C.V0           # the strike: V0 down to V1
+    assert water == pytest.approx(-given, rel=1e-10)
+    # along x the body is held: the water gains minus the wall's pressure force on it
+    phi = w.p_next.numpy()[0, :N][active] * dt / 1000.0
+    held = 1000.0 * P.g.w * P.g.nq[:, 0] @ (P.g.E @ phi)
+    assert 1000.0 * P.g.V @ du[:, 0] == pytest.approx(-held, rel=1e-8, abs=1e-12 * abs(given))
+
+
+@pytest.mark.parametrize("sets, words", [
+    (["fluid.body_force=[0,-9.81]"], "fluid.body_force"),
+    (["domain.resolution=[40,50]"], "square cells"),
+    (["method.coupling=penalization"], "method.coupling"),
+])
+def test_scenes_it_cannot_take_are_refused_naming_the_key(sets, words):
+    with pytest.raises(SceneError) as err:
+        load_scene(SCENES / "validation" / "cylinder_added_mass.toml",
+                   ["method.pressure_rows=sbp", *sets])
+    assert words in str(err.value)
+
+
+def test_water_alone_is_refused():
+    scene = load_scene(SCENES / "still_water.toml", ["method.pressure_rows=sbp"])
+    with pytest.raises(SceneError, match="beside a body"):
+        Batch(scene, [C.Creature(0.01, 1)], "cpu")
