@@ -13,7 +13,7 @@ periodic side wraps it."""
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spl
+import scikits.umfpack as umfpack
 
 from jellywarp.sbp.lattice import Lattice, eq2
 
@@ -43,7 +43,9 @@ def pairs(g: Lattice, re=2.1, reach=2.1):
             offset = np.array([dx, dy], float) * g.h
             if (dx, dy) > (0, 0):
                 i = np.where(inside & (j >= 0))[0]
-                vis = g.visible(g.x[i], g.x[i] + offset)
+                vis = np.ones(len(i), bool)     # a pair shorter than i's distance: uncut
+                close = g.dist[i] <= np.hypot(dx, dy) * g.h
+                vis[close] = g.visible(g.x[i[close]], g.x[i[close]] + offset)
                 I.append(i[vis])
                 J.append(j[i][vis])
                 R.append(np.tile(offset, (int(vis.sum()), 1)))
@@ -67,26 +69,31 @@ def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
                            np.repeat(np.concatenate([k, k]), 3))), shape=shape)
 
 
-def refined_solve(lu, A, rhs, n_un, eps, sweeps=10):
-    """The KKT solve refined against the unregularised matrix until it stops improving."""
-    sol = np.zeros_like(rhs)
+def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=10):
+    """[[Dp, A^T], [A, -Dd]] [x; y] = [rp; rd] (Dp > 0 diagonal, Dd >= 0 diagonal) through the
+    Schur complement S = A Dp^-1 A^T + Dd + eps (SPD; eps regularises the constraints' rows,
+    where Dd is 0), factored by UMFPACK, and refined against the unregularised system until it
+    stops improving."""
+    S = (A @ sp.diags(1 / Dp) @ A.T + sp.diags(Dd + eps)).tocsc()
+    lu = umfpack.splu(S)
+    x, y = np.zeros(len(Dp)), np.zeros(A.shape[0])
     for _ in range(sweeps):
-        step = lu.solve(rhs - A @ sol - np.concatenate([np.zeros(n_un), eps * sol[n_un:]]))
-        sol += step
-        if np.abs(step).max() <= 1e-14 * max(np.abs(sol).max(), 1e-300):
+        ep, ed = rp - Dp * x - A.T @ y, rd - A @ x + Dd * y
+        dy = lu.solve(A @ (ep / Dp) - ed)
+        dx = (ep - A.T @ dy) / Dp
+        x, y = x + dx, y + dy
+        if np.abs(dx).max() <= 1e-14 * max(np.abs(x).max(), 1e-300):
             break
-    return sol
+    return x
 
 
-def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_volume=0.2,
-                 held=()):
+def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_volume=0.2):
     """Q_x, Q_y (CSR, N x N) and the volumes g.V with Q + Q^T = E^T W N E beside the body and
     Q {1, x, y} = V {0, e} at every node within ``band`` h of it; of those, the one closest to
     exact on quadratics, plus mu times the pair weights' change and nu times the volumes'
     change from the cells' water fractions (in h^2). A volume that comes out below
     ``min_volume`` times its cell's water is held near 1.5 times that and the problem solved
-    again. ``held``: lattice cells whose volumes to hold from the start (the last step's, so
-    that a step factors the KKT system once; info["held"] gives this one's)."""
+    again."""
     I, J, r, (gi, gj, go) = pairs(g, re, reach)
     h = g.h
     d = np.linalg.norm(r, axis=1)
@@ -115,15 +122,17 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
     C = pair_matrix(fi, fj, X[fi] + np.c_[np.zeros(nf), rho], -X[fi], slot, shape)
     C2 = pair_matrix(fi, fj, m2, -m2, slot, shape)
     v0 = g.water_volume[rows_c] / (h * h)
-    w2 = sp.diags(np.repeat(1 / v0, 3))
-    H1 = (C2.T @ w2 @ C2 + mu * sp.diags(1 / w_free[free]))
-    # unknowns [delta_x, delta_y, v]; constraints C delta_a - v e_a = b_a
+    w_half = sp.diags(np.repeat(1 / np.sqrt(v0), 3))
     ev = [sp.csr_matrix((-np.ones(nb), (3 * np.arange(nb) + 1 + a, np.arange(nb))),
                         shape=(3 * nb, nb)) for a in range(2)]
     nu_v, floor = np.full(nb, nu), v0.copy()
-    start = np.isin(g.cell[rows_c], np.asarray(held, dtype=int))
-    nu_v[start], floor[start] = 1e4, min_volume * v0[start] * 1.5
+    # unknowns [delta_x, delta_y, v]; constraints C delta_a + ev_a v = b_a (G exact on 1, x,
+    # y) and the second moments' residuals eta_a = W^1/2 (C2 delta_a + m_a), m_a the fixed
+    # pairs': the augmented least squares, whose primal block is diagonal
     Cfull = sp.bmat([[C, None, ev[0]], [None, C, ev[1]]])
+    none = sp.csr_matrix((3 * nb, nb))
+    moments = sp.bmat([[w_half @ C2, None, none], [None, w_half @ C2, none]])
+    A = sp.bmat([[moments], [Cfull]], format="csr")
     dg = np.linalg.norm(go, axis=1)
     sq = np.stack([xi[:, 0] ** 2, xi[:, 0] * xi[:, 1], xi[:, 1] ** 2], 1)
 
@@ -146,25 +155,27 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
                              shape=(g.N, g.N)) + 0.5 * (g.E.T @ sp.diags(g.w * g.nq[:, a])
                                                         @ g.E) / h
 
-    base, grad_rhs, b = [], [], []
+    base, grad_rhs, m_rhs, b = [], [], [], []
     for a in range(2):
         s0 = 2 * h * w * r[:, a] / (n0 * d * d)      # eq. 4's pair weight; Q in units of h
         fixed = assemble(np.where(free, 0.0, s0), a)
         base.append(s0)
         b.append(-(fixed @ X)[rows_c].ravel())
-        grad_rhs.append(-(C2.T @ (w2 @ moment_of(fixed))) + mu * s0[free] / w_free[free])
-    eps, n_un = 1e-12, 2 * nf + nb
+        grad_rhs.append(mu * s0[free] / w_free[free])
+        m_rhs.append(-(w_half @ moment_of(fixed)))
+    n_un = 2 * nf + nb
+    dual = np.r_[np.ones(6 * nb), np.zeros(6 * nb)]
     for _ in range(6):     # volumes pulled up to a floor where the least squares drove them low
-        Hfull = sp.block_diag([H1, H1, sp.diags(nu_v)])
-        kkt = sp.bmat([[Hfull, Cfull.T], [Cfull, -eps * sp.identity(6 * nb)]], format="csc")
-        rhs = np.concatenate(grad_rhs + [nu_v * floor] + b)
-        sol = refined_solve(spl.splu(kkt), kkt, rhs, n_un, eps)
+        primal = np.r_[np.tile(mu / w_free[free], 2), nu_v]
+        sol = saddle_solve(primal, A, dual, np.concatenate(grad_rhs + [nu_v * floor]),
+                           np.concatenate(m_rhs + b), np.r_[np.zeros(6 * nb),
+                                                             np.full(6 * nb, 1e-8)])
         low = (sol[2 * nf:n_un] < min_volume * v0) & (nu_v < 1e4)
         if not low.any():
             break
         nu_v[low], floor[low] = 1e4, min_volume * v0[low] * 1.5
     info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
-                pairs=(I, J, r, w), ghosts=(gi, gj, go), held=g.cell[rows_c][nu_v >= 1e4])
+                pairs=(I, J, r, w), ghosts=(gi, gj, go))
     V = g.water_volume.copy()
     V[rows_c] = sol[2 * nf:n_un] * h * h
     info["smallest_volume"] = float(V.min() / (h * h))

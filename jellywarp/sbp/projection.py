@@ -44,15 +44,15 @@ def compact_laplacian(g: Lattice, I, J, r, ghosts, chi, re=2.1):
 
 
 class Projection:
-    """G, D, K and the solve for one lattice (``mu``, ``held``: sbp_gradient's)."""
+    """G, D, K and the solve for one lattice (``mu``: sbp_gradient's)."""
 
-    def __init__(self, g: Lattice, interior="compact", mu=0.1, held=(), stab=1.0, reach=5.0,
+    def __init__(self, g: Lattice, interior="compact", mu=0.1, stab=1.0, reach=5.0,
                  blend=(5.0, 7.0)):
         if interior not in INTERIORS:
             raise ValueError(f"interior must be one of {INTERIORS}, not {interior!r}")
         self.g = g
         start = time.perf_counter()
-        self.Qx, self.Qy, self.info = sbp_gradient(g, mu=mu, held=held)
+        self.Qx, self.Qy, self.info = sbp_gradient(g, mu=mu)
         self.seconds = {"weights": time.perf_counter() - start}
         iv = sp.diags(1 / g.V)
         self.Gx, self.Gy = (iv @ self.Qx).tocsr(), (iv @ self.Qy).tocsr()

@@ -32,7 +32,6 @@ class SbpProjection:
         self.prescribed = (self.motion.prescribed.numpy() if self.motion is not None
                            else np.zeros(batch.B, int))
         self.velocity = self.motion.velocity.numpy() if self.motion is not None else None
-        self.held = [()] * batch.B          # each creature's floored volumes (cells)
         self.last = [None] * batch.B        # each creature's last Projection (to inspect)
         self.log = []
 
@@ -87,8 +86,7 @@ class SbpProjection:
         g = Lattice((grid.nx, grid.ny), grid.spacing[0], contour, lo=grid.lo, water=active,
                     radius=float(radii.mean()) if circle else None,
                     centre=centre if circle else None, periodic=grid.periodic)
-        P = Projection(g, interior=self.interior, mu=self.mu, held=self.held[b])
-        self.held[b], self.last[b] = P.info["held"], P
+        P = self.last[b] = Projection(g, interior=self.interior, mu=self.mu)
         rho = scene.fluid.density
         us = u_star[:N][active]
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
