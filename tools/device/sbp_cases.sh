@@ -4,7 +4,8 @@
 # the host, one core a process; the rest of the step on $DEVICE, default cuda:0), one process
 # per case and grid (and per box width of a towed case), all at once, each stopped at LIMIT s.
 # Each writes $OUT/NAME.json: its report row, or nothing when it ran out of time.
-# JOBS: name:case:grid[:width], e.g. t20_8a:towed_re20_sbp:8:1.0
+# JOBS: name:case:grid[:width], e.g. t20_8a:towed_re20_sbp:8:1.0; SWIM: the bell's first cycle
+# (nu = 1e-4, 20 cm box) at these n x n, its log in $OUT/swimN.log.
 set -o pipefail
 export OPENBLAS_NUM_THREADS=1
 LIMIT=${LIMIT:-540}
@@ -39,6 +40,13 @@ for spec in ${JOBS:-t20_8a:towed_re20_sbp:8:1.0 t20_8b:towed_re20_sbp:8:1.333333
                     coast3:coasting_sbp:0.00625}; do
   IFS=: read -r name case grid width <<< "$spec"
   job $name $case $grid $width &
+done
+swim=(--set fluid.viscosity=1e-4 --set time.end=1 --set method.projection=reflect
+      --set method.pressure_rows=sbp --set method.inactive_band=0.01
+      --set method.remap=mls2_increment --set method.wall_viscosity=extrapolated)
+for n in ${SWIM:-100}; do    # the bell's first cycle in the 20 cm box at n x n nodes
+  timeout $LIMIT python3 -m jellywarp run scenes/aurelia.toml --device $DEVICE "${swim[@]}" \
+    --set domain.resolution=[$n,$n] --out runs/swim$n > "$OUT/swim$n.log" 2>&1 &
 done
 wait
 ls -l "$OUT"
