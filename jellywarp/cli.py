@@ -222,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="pressure solver (default: the scene's solver.name, auto unless set)")
     bench.add_argument("--graph", action="store_true", help="also time the step without a sync "
                        "per phase, as launched and as CUDA graphs (a CUDA device)")
+    bench.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="a scene key (repeatable), e.g. --set "
+                       "method.pressure_rows=sbp")
     bench.add_argument("--csv", type=Path, default=None, help="also write the table as CSV")
     bench.add_argument("--render", type=Path, default=None, metavar="RUN.h5",
                        help="time the renderer on a frame of this bell run instead")

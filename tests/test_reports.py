@@ -38,6 +38,8 @@ def test_benchmark_prints_the_split(capsys, tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "b.csv")))
     assert [int(r["creatures"]) for r in rows] == [1, 3, 1, 3]
     assert len({r["launches"] for r in rows}) == 1   # the same launches for every batch size
+    assert main(["benchmark", "--sizes", "8", "--steps", "1", "--set", "fluid.viscosity=0.01"]) == 0
+    assert main(["benchmark", "--sizes", "8", "--steps", "1", "--set", "fluid.viscosity=-1"]) == 2
 
 
 def test_unknown_solver_name_is_refused():

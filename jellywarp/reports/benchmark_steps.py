@@ -73,11 +73,13 @@ def benchmark(args) -> int:
     if min(batches) < 1:
         raise SceneError(f"--batch {args.batch}: a batch holds at least one creature")
     dev = wp.get_device(args.device)
-    first = load_scene(args.scene)
+    sets = list(getattr(args, "overrides", []))
+    first = load_scene(args.scene, sets)
     bell = first.bell is not None
     m = first.method
     method = (f"coupling {m.coupling}, remap {m.remap}, wall viscosity {m.wall_viscosity}, "
-              f"wall gradient {m.wall_gradient}" + (f", drive {first.bell.drive}" if bell else ""))
+              f"wall gradient {m.wall_gradient}, pressure rows {m.pressure_rows}"
+              + (f", drive {first.bell.drive}" if bell else ""))
     phases = Batch.PHASES
     what = ("one whole cycle" if bell else f"{args.steps} steps") + " after 3 warm-up steps"
     solver = [f"solver.name={args.solver}"] if getattr(args, "solver", None) else []
@@ -92,7 +94,8 @@ def benchmark(args) -> int:
             f"{'peak MB':>8} {'dev MB':>8} {'setup s':>7} solver")
     rows = []
     for n in sizes:
-        base = load_scene(args.scene, [f"domain.resolution=[{n},{n}]", "time.end=1e6"] + solver)
+        base = load_scene(args.scene, sets + [f"domain.resolution=[{n},{n}]", "time.end=1e6"]
+                          + solver)
         for count in batches:
             scenes = stroke_variants(base, count) if bell else [base] * count
             t0 = time.perf_counter()
