@@ -64,7 +64,7 @@ def field_errors(g: Lattice, P: Projection):
     gp = np.stack([P.Gx @ p, P.Gy @ p], 1)
     du = (P.div_h(u_of(x)) + P.wall_flux(u_of(g.q))) / g.V
     lap = -1.49 * k * k * p
-    Lp = -(P.laplacian() @ p - P.wall_flux(grad_p(g.q))) / g.V        # D G p with the exact Neumann data
+    Lp = -(P.laplacian() @ p - P.wall_flux(grad_p(g.q))) / g.V   # D G p, exact Neumann data
     dist = g.dist
     scale_g = np.linalg.norm(grad_p(x), axis=1).max()    # as tools/near_wall_fit.py's
     scale_d, scale_l = np.abs(div_of(x)).max(), np.abs(lap).max()
