@@ -99,4 +99,7 @@ class CreatureView:
             return f"{where}: {int(value)} particle(s) ended the step inside the body"
         if code == L.FAULT_VELOCITY:
             return f"{where}: the bell's velocity is {value}"
+        if code == L.FAULT_SBP:
+            return (f"{where}: method.pressure_rows = \"sbp\" could not build its operators "
+                    f"beside the body: {self.batch.sbp.failures.get(b, 'no reason kept')}")
         raise SimulationError(f"{where}: unknown fault code {code}")

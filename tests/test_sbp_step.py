@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from jellywarp.batch import Batch
-from jellywarp.kernels.layout import ACC_VISCOUS_Y
+from jellywarp.kernels.layout import ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
 from jellywarp.reports import coupling_cases as C
 from jellywarp.scene import SceneError, load_scene
+from jellywarp.view import CreatureView
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 SBP = ["method.pressure_rows=sbp", "method.inactive_band=0.01", "method.remap=mls2_increment",
@@ -79,3 +80,20 @@ def test_water_alone_is_refused():
     scene = load_scene(SCENES / "still_water.toml", ["method.pressure_rows=sbp"])
     with pytest.raises(SceneError, match="beside a body"):
         Batch(scene, [C.Creature(0.01, 1)], "cpu")
+
+
+def test_a_creature_whose_operators_cannot_be_built_fails_alone():
+    """Two cylinders in one batch, one 5 mm from the box's side (too few water nodes between
+    its wall and the side): that creature fails with FAULT_SBP and its reason, the other runs."""
+    scene = load_scene(SCENES / "still_water.toml", ["domain.resolution=[50,50]", *SBP])
+    h = 0.2 / 50
+    stroke = C.strokes.rigid(C.strokes.circle(C.R, 512), 0.5 * h)
+    bodies = [C.Creature(0.01, 2, stroke, origin=origin, v0=C.V0)
+              for origin in ((0.1, 0.1), (C.R + 0.005, 0.1))]
+    batch = Batch(scene, bodies, "cpu")
+    batch.step()
+    status, fault = batch.state.status.numpy(), batch.state.fault.numpy()
+    assert status[0] == RUNNING and (status[1], fault[1]) == (FAILED, FAULT_SBP)
+    assert "too few water nodes" in CreatureView(batch, 1).fault_message()
+    batch.step()
+    assert batch.state.step_count.numpy().tolist() == [2, 0]   # frozen in its first step

@@ -73,6 +73,7 @@ FAULT_ADDED_MASS = wp.constant(6)     # added mass not positive (value: the adde
 FAULT_STENCIL = wp.constant(7)        # a wall element sees no water node
 FAULT_INSIDE = wp.constant(8)         # a particle ended the step inside the body (value: count)
 FAULT_VELOCITY = wp.constant(9)       # the body's velocity is not finite
+FAULT_SBP = wp.constant(10)           # method.pressure_rows = sbp's operators not built (why: host)
 
 # The record of one step, column by column: name, unit, meaning. A fluid batch keeps the
 # water's columns, a batch with bodies the body's after them.

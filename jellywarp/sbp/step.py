@@ -11,10 +11,12 @@ solved as phi = phi_a + U phi_b. The placement, the predictor, the move, the rem
 record stay the code's; eq. 9's right side is still computed for the divergence before the
 projection it records, and the divergence after is D u** of this projection."""
 
+from collections import deque
+
 import numpy as np
 
 from jellywarp.errors import SceneError
-from jellywarp.kernels.layout import ACC_VISCOUS_Y, RUNNING
+from jellywarp.kernels.layout import ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
 from jellywarp.sbp.lattice import GAUSS, Lattice
 from jellywarp.sbp.projection import Projection
 
@@ -22,7 +24,9 @@ from jellywarp.sbp.projection import Projection
 class SbpProjection:
     """The host action that replaces eq. 9's pressure, solve and projection of a batch of
     bodies (its ``log``: per step and creature, the body's velocity, the divergence left beside
-    the wall and elsewhere, the pressure force, the seconds it took)."""
+    the wall and elsewhere, the pressure force, the seconds it took). A creature whose operators
+    cannot be built (too few water nodes beside its wall, say) fails with FAULT_SBP, the reason
+    in ``failures``; the others go on."""
 
     def __init__(self, batch):
         method = batch.scene.method
@@ -33,7 +37,8 @@ class SbpProjection:
                            else np.zeros(batch.B, int))
         self.velocity = self.motion.velocity.numpy() if self.motion is not None else None
         self.last = [None] * batch.B        # each creature's last Projection (to inspect)
-        self.log = []
+        self.failures = {}                  # creature -> why its operators were not built
+        self.log = deque(maxlen=4096)       # the last steps' figures
 
     def deformation(self, b, g, step, dt):
         """The wall's deformation velocity at g's Gauss points (the stroke's vertices from this
@@ -60,15 +65,24 @@ class SbpProjection:
         acc = w.acc.numpy()
         out = {name: getattr(body, name).numpy() for name in
                ("v_implicit", "v_pressure", "added_mass", "force_wall")}
+        fault = b_.state.fault.numpy()
         for b in np.where(status == RUNNING)[0]:
             force = float(acc[b, ACC_VISCOUS_Y]) if self.viscous else 0.0
-            v_new, added, wall = self.project(b, int(steps[b]), active[b], contours[b],
-                                              u_star[b], float(dts[b]), float(mass[b]),
-                                              float(v_old[b]) + dts[b] * force / mass[b],
-                                              u_proj[b], p[b], div[b], force)
+            try:
+                v_new, added, wall = self.project(b, int(steps[b]), active[b], contours[b],
+                                                  u_star[b], float(dts[b]), float(mass[b]),
+                                                  float(v_old[b]) + dts[b] * force / mass[b],
+                                                  u_proj[b], p[b], div[b], force)
+            except (ValueError, RuntimeError, np.linalg.LinAlgError) as error:
+                self.failures[int(b)] = str(error)      # this creature frozen, not the batch
+                status[b], fault[b] = FAILED, FAULT_SBP
+                continue
             for name, value in (("v_implicit", v_new), ("v_pressure", v_new),
                                 ("added_mass", added), ("force_wall", wall)):
                 out[name][b] = value
+        if self.failures:
+            b_.state.status.assign(status)
+            b_.state.fault.assign(fault)
         w.u_proj.assign(u_proj)
         w.p_next.assign(p)
         w.div_after.assign(div)
