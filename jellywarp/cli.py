@@ -224,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "per phase, as launched and as CUDA graphs (a CUDA device)")
     bench.add_argument("--set", dest="overrides", action="append", default=[],
                        metavar="KEY=VALUE", help="a scene key (repeatable), e.g. --set "
-                       "method.pressure_rows=sbp")
+                       f"method.pressure_rows=sbp; {KEYS}")
     bench.add_argument("--csv", type=Path, default=None, help="also write the table as CSV")
     bench.add_argument("--render", type=Path, default=None, metavar="RUN.h5",
                        help="time the renderer on a frame of this bell run instead")
