@@ -11,9 +11,11 @@ the weights' change (by 1 / w) and ``nu`` times the volumes' change from the cel
 fractions. The box's walls fold the lattice as the code's ghosts do (P even across them); a
 periodic side wraps it."""
 
+import warnings
+
 import numpy as np
-import scipy.sparse as sp
 import scikits.umfpack as umfpack
+import scipy.sparse as sp
 
 from jellywarp.sbp.lattice import Lattice, eq2
 
@@ -75,7 +77,9 @@ def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=10):
     where Dd is 0), factored by UMFPACK, and refined against the unregularised system until it
     stops improving."""
     S = (A @ sp.diags(1 / Dp) @ A.T + sp.diags(Dd + eps)).tocsc()
-    lu = umfpack.splu(S)
+    with warnings.catch_warnings():    # S is near-singular where constraints nearly repeat:
+        warnings.simplefilter("ignore", umfpack.UmfpackWarning)   # the refinement answers it
+        lu = umfpack.splu(S)
     x, y = np.zeros(len(Dp)), np.zeros(A.shape[0])
     for _ in range(sweeps):
         ep, ed = rp - Dp * x - A.T @ y, rd - A @ x + Dd * y
@@ -176,6 +180,9 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
         nu_v[low], floor[low] = 1e4, min_volume * v0[low] * 1.5
     info = dict(residual=float(np.abs(Cfull @ sol[:n_un] - np.concatenate(b)).max()),
                 pairs=(I, J, r, w), ghosts=(gi, gj, go))
+    if not info["residual"] < 1e-8:
+        raise ValueError(f"the weights' least squares left the gradient inexact on linear "
+                         f"fields by {info['residual']:.3g} (of 1 per spacing)")
     V = g.water_volume.copy()
     V[rows_c] = sol[2 * nf:n_un] * h * h
     info["smallest_volume"] = float(V.min() / (h * h))
