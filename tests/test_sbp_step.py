@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from jellywarp.batch import Batch
-from jellywarp.kernels.layout import ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
+from jellywarp.kernels.layout import ACC_PRESSURE_X, ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
+from jellywarp.records import COLUMN
 from jellywarp.reports import coupling_cases as C
 from jellywarp.scene import SceneError, load_scene
 from jellywarp.view import CreatureView
@@ -22,7 +23,7 @@ SBP = ["method.pressure_rows=sbp", "method.inactive_band=0.01", "method.remap=ml
 def test_struck_cylinder_added_mass_and_no_divergence_beside_the_wall():
     """12.5 nodes per D: the first step's velocity within 2% of M V0 / (M + m_a), m_a the
     panel method's; over three steps D u** = 0 within 2 h of the wall (to round-off), and the
-    record's divergence after the projection is this projection's."""
+    record's divergence after the projection and solver residual are this projection's."""
     batch = C._cylinder(SCENES / "still_water.toml", (50, 50), 0.01, 3, C.V0, SBP)
     for _ in range(3):
         batch.step()
@@ -33,15 +34,17 @@ def test_struck_cylinder_added_mass_and_no_divergence_beside_the_wall():
     h = log[0]["h"]
     assert max(e["div_near"] for e in log) * h / C.V0 < 1e-10
     assert 1e-6 < max(e["div_far"] for e in log) * h / C.V0 < 0.02   # K != D G away from it
-    div = batch.work.div_after.numpy()[0, :batch.N]
-    assert np.abs(div).max() == pytest.approx(max(log[-1]["div_near"], log[-1]["div_far"]))
+    recorded = batch.history_rows_of(0, 3)[0][:, COLUMN["max_divergence"]]
+    assert recorded == pytest.approx([max(e["div_near"], e["div_far"]) for e in log])
+    residual = batch.history_rows_of(0, 3)[0][:, COLUMN["solver_residual"]]
+    assert np.all((residual > 0) & (residual < 1e-8))      # the SBP solve's, not a stale 0
 
 
 def test_momentum_exchanged_exactly_in_a_periodic_box():
     """A free cylinder struck to V0 in a box periodic both ways: the projection changes the
     water's momentum, rho sum_i V_i (u**_i - u*_i), by exactly minus what it gives the body,
     M (V - V*) (V* its velocity before the pressure acts); along x, where the body is held,
-    minus the wall pressure's force on it."""
+    minus the wall pressure's force on it, which is the recorded x force."""
     sets = ["domain.size=[0.2,0.4]", "domain.periodic=[true,true]", *SBP]
     batch = C._cylinder(SCENES / "still_water.toml", (25, 50), 0.04, 1, C.V0, sets,
                         centre=(0.1, 0.1))
@@ -62,17 +65,20 @@ def test_momentum_exchanged_exactly_in_a_periodic_box():
     phi = w.p_next.numpy()[0, :N][active] * dt / 1000.0
     held = 1000.0 * P.g.w * P.g.nq[:, 0] @ (P.g.E @ phi)
     assert 1000.0 * P.g.V @ du[:, 0] == pytest.approx(-held, rel=1e-8, abs=1e-12 * abs(given))
+    assert abs(held) > 1e-9 * abs(given)
+    assert float(w.acc.numpy()[0, ACC_PRESSURE_X]) == pytest.approx(held / dt, rel=1e-12)
 
 
-@pytest.mark.parametrize("sets, words", [
-    (["fluid.body_force=[0,-9.81]"], "fluid.body_force"),
-    (["domain.resolution=[40,50]"], "square cells"),
-    (["method.coupling=penalization"], "method.coupling"),
+@pytest.mark.parametrize("scene, sets, words", [
+    ("validation/cylinder_added_mass", ["fluid.body_force=[0,-9.81]"], "fluid.body_force"),
+    ("validation/cylinder_added_mass", ["method.coupling=penalization"], "method.coupling"),
+    ("validation/cylinder_added_mass", ["method.effective_radius=2.5"], "effective_radius"),
+    ("aurelia_small", ["bell.drive=paper", "method.wall_viscosity=remap"], "bell.drive"),
+    ("aurelia_small", ["bell.pressure_force=reaction"], "bell.pressure_force"),
 ])
-def test_scenes_it_cannot_take_are_refused_naming_the_key(sets, words):
+def test_scenes_it_cannot_take_are_refused_naming_the_key(scene, sets, words):
     with pytest.raises(SceneError) as err:
-        load_scene(SCENES / "validation" / "cylinder_added_mass.toml",
-                   ["method.pressure_rows=sbp", *sets])
+        load_scene(SCENES / f"{scene}.toml", ["method.pressure_rows=sbp", *sets])
     assert words in str(err.value)
 
 

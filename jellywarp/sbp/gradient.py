@@ -106,6 +106,8 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
     n0 = eq2(np.linalg.norm([[1, 0], [1, 1], [2, 0]], axis=1), re).dot([4, 4, 4])
     xi = (g.x - g.centre) / h                       # coordinates in spacings
     X = np.stack([np.ones(g.N), xi[:, 0], xi[:, 1]], 1)
+    # every row the wall's term reaches is constrained (E's stencils reach 3 h, 5 h at most)
+    band = max(band, float(g.dist[g.E.indices].max()) / h + 1e-9)
     near = g.dist < band * h
     side = np.minimum(g.x - g.lo, g.lo + g.size - g.x)[near]
     if len(side) and side.min() < max(re, reach) * h:
@@ -186,6 +188,8 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
     V = g.water_volume.copy()
     V[rows_c] = sol[2 * nf:n_un] * h * h
     info["smallest_volume"] = float(V.min() / (h * h))
+    if not V.min() > 0:
+        raise ValueError(f"a water node's volume came out {V.min() / (h * h):.3g} of a cell")
     out = []
     for a in range(2):
         s = np.where(free, 0.0, base[a])

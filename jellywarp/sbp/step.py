@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 
 from jellywarp.errors import SceneError
-from jellywarp.kernels.layout import ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
+from jellywarp.kernels.layout import ACC_PRESSURE_X, ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
 from jellywarp.sbp.lattice import GAUSS, Lattice
 from jellywarp.sbp.projection import Projection
 
@@ -65,17 +65,19 @@ class SbpProjection:
         acc = w.acc.numpy()
         out = {name: getattr(body, name).numpy() for name in
                ("v_implicit", "v_pressure", "added_mass", "force_wall")}
-        fault = b_.state.fault.numpy()
-        for b in np.where(status == RUNNING)[0]:
+        fault, residual = b_.state.fault.numpy(), b_.residual.numpy()
+        # the solvable mask: running, and no fault flagged earlier in this step
+        for b in np.where((status == RUNNING) & (w.running.numpy() == 1))[0]:
             force = float(acc[b, ACC_VISCOUS_Y]) if self.viscous else 0.0
             try:
-                v_new, added, wall = self.project(b, int(steps[b]), active[b], contours[b],
-                                                  u_star[b], float(dts[b]), float(mass[b]),
-                                                  float(v_old[b]) + dts[b] * force / mass[b],
-                                                  u_proj[b], p[b], div[b], force)
+                v_new, added, wall, acc[b, ACC_PRESSURE_X], residual[b] = self.project(
+                    b, int(steps[b]), active[b], contours[b], u_star[b], float(dts[b]),
+                    float(mass[b]), float(v_old[b]) + dts[b] * force / mass[b], u_proj[b], p[b],
+                    div[b], force)
             except (ValueError, RuntimeError, np.linalg.LinAlgError) as error:
                 self.failures[int(b)] = str(error)      # this creature frozen, not the batch
-                status[b], fault[b] = FAILED, FAULT_SBP
+                status[b] = FAILED
+                fault[b] = fault[b] or FAULT_SBP          # the step's first fault kept
                 continue
             for name, value in (("v_implicit", v_new), ("v_pressure", v_new),
                                 ("added_mass", added), ("force_wall", wall)):
@@ -83,6 +85,8 @@ class SbpProjection:
         if self.failures:
             b_.state.status.assign(status)
             b_.state.fault.assign(fault)
+        w.acc.assign(acc)
+        b_.residual.assign(residual)
         w.u_proj.assign(u_proj)
         w.p_next.assign(p)
         w.div_after.assign(div)
@@ -91,7 +95,8 @@ class SbpProjection:
 
     def project(self, b, step, active, contour, u_star, dt, M, u_body, u_proj, p, div, force):
         """One creature's projection, written into its rows of u_proj, p and div; returns the
-        body's velocity, its added mass and the wall's pressure force."""
+        body's velocity, its added mass, the wall's pressure force along y and x and the
+        solve's relative residual."""
         scene, N = self.batch.scene, self.batch.N
         grid = self.batch.model.grid
         centre = contour.mean(0)
@@ -106,7 +111,12 @@ class SbpProjection:
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
         shape = self.deformation(b, g, step, dt)
         d_shape = P.wall_flux(shape)
-        phi_a, phi_b = P.solve(-P.div_h(us) - d_shape), P.solve(-d)
+        rhs_a, rhs_b = -P.div_h(us) - d_shape, -d
+        phi_a, phi_b = P.solve(rhs_a), P.solve(rhs_b)
+        residual = max(np.abs(P.K @ phi - rhs).max() / max(np.abs(rhs).max(), 1e-300)
+                       for phi, rhs in ((phi_a, rhs_a), (phi_b, rhs_b)))
+        if not residual < 1e-6:      # a singular K (water cut off from the rest, say)
+            raise ValueError(f"the pressure solve's relative residual is {residual:.3g}")
         if self.prescribed[b]:
             table = self.velocity[b]
             v_new = float(table[min(step, len(table) - 1)])
@@ -124,20 +134,23 @@ class SbpProjection:
         div[:N][active] = left / g.V
         near = g.dist < 2 * g.h
         wall = rho / dt * d @ phi
+        wall_x = rho / dt * (g.w * g.nq[:, 0]) @ (g.E @ phi)    # the body is held along x
         self.log.append(dict(creature=int(b), step=step, v=v_new, h=g.h, dt=dt,
                              div_near=float(np.abs(div[:N][active][near]).max()),
                              div_far=float(np.abs(div[:N][active][~near]).max()),
                              force=wall + force,
                              wall_speed=abs(v_new) + float(np.linalg.norm(shape, axis=1).max()),
                              seconds=sum(P.seconds.values())))
-        return v_new, -rho * d @ phi_b, wall
+        return v_new, -rho * d @ phi_b, wall, wall_x, residual
 
 
 def install(batch, phases: list) -> list:
     """``phases`` (Batch._phases') with eq. 9's pressure, factor, solve and projection replaced
-    by the SBP projection, the phases' names in the same order: of the first pressure phase
-    only eq. 9's right side (the divergence before, recorded) and the solvable mask are kept,
-    of the projection only u**'s ghosts."""
+    by the SBP projection (no factor phase; the others' names in the same order): of the first
+    pressure phase only eq. 9's right side (the divergence before, recorded) and the solvable
+    mask are kept, of the projection only u**'s ghosts. What the dropped launches wrote the
+    host action writes: u**, P, D u**, the body's velocity, added mass and wall force (y and
+    x), the solve's residual."""
     if batch.bodies.presence.contour.shape[1] == 0:
         raise SceneError("method.pressure_rows = \"sbp\" is a treatment beside a body: the "
                          "scene has no [bell] or [body]")

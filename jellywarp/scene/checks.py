@@ -183,19 +183,23 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 
 
 def check_sbp(scene: Scene) -> None:
-    """What method.pressure_rows = sbp (jellywarp.sbp) needs: the cut coupling, square cells
-    and no body force (the box walls' hydrostatic pressure is not yet in its rows); the body
-    itself the batch asks for."""
-    if scene.method.coupling != "cut":
-        raise SceneError("method.pressure_rows = \"sbp\" is a treatment beside a cut body: it "
-                         "needs method.coupling = \"cut\"")
-    (lx, ly), (nx, ny) = scene.domain.size, scene.domain.resolution
-    if abs(lx / nx - ly / ny) > 1e-9 * lx / nx:
-        raise SceneError(f"method.pressure_rows = \"sbp\" needs square cells: domain.size / "
-                         f"domain.resolution gives {lx / nx:g} x {ly / ny:g} m")
+    """What method.pressure_rows = sbp (jellywarp.sbp) needs: the cut coupling, the implicit
+    drive with the wall's pressure force, eq. 2's base radius (its pairs are 2.1 spacings) and
+    no body force (the box walls' hydrostatic pressure is not yet in its rows); the body itself
+    the batch asks for."""
+    m, name = scene.method, "method.pressure_rows = \"sbp\""
+    if m.coupling != "cut":
+        raise SceneError(f"{name} is a treatment beside a cut body: it needs method.coupling = "
+                         "\"cut\"")
+    if scene.bell and (scene.bell.drive != "implicit" or scene.bell.pressure_force != "wall"):
+        raise SceneError(f"{name} moves the bell by its own implicit drive and wall force: it "
+                         "needs bell.drive = \"implicit\" and bell.pressure_force = \"wall\"")
+    if m.effective_radius != 2.1:
+        raise SceneError(f"{name} builds its pairs at eq. 2's base radius of 2.1 spacings: "
+                         f"method.effective_radius = {m.effective_radius:g} is not yet taken")
     if any(f != 0 for f in scene.fluid.body_force):
-        raise SceneError("method.pressure_rows = \"sbp\" does not yet carry the walls' "
-                         "hydrostatic pressure: fluid.body_force must be [0, 0]")
+        raise SceneError(f"{name} does not yet carry the walls' hydrostatic pressure: "
+                         "fluid.body_force must be [0, 0]")
 
 
 def check_coupling(scene: Scene) -> None:
