@@ -71,7 +71,7 @@ def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
                            np.repeat(np.concatenate([k, k]), 3))), shape=shape)
 
 
-def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=10):
+def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
     """[[Dp, A^T], [A, -Dd]] [x; y] = [rp; rd] (Dp > 0 diagonal, Dd >= 0 diagonal) through the
     Schur complement S = A Dp^-1 A^T + Dd + eps (SPD; eps regularises the constraints' rows,
     where Dd is 0), factored by UMFPACK, and refined against the unregularised system until it
@@ -175,7 +175,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
         primal = np.r_[np.tile(mu / w_free[free], 2), nu_v]
         sol = saddle_solve(primal, A, dual, np.concatenate(grad_rhs + [nu_v * floor]),
                            np.concatenate(m_rhs + b), np.r_[np.zeros(6 * nb),
-                                                             np.full(6 * nb, 1e-8)])
+                                                             np.full(6 * nb, 1e-10)])
         low = (sol[2 * nf:n_un] < min_volume * v0) & (nu_v < 1e4)
         if not low.any():
             break
