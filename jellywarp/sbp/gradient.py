@@ -77,17 +77,17 @@ def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
     where Dd is 0), factored by UMFPACK, and refined against the unregularised system until it
     stops improving."""
     S = (A @ sp.diags(1 / Dp) @ A.T + sp.diags(Dd + eps)).tocsc()
+    x, y = np.zeros(len(Dp)), np.zeros(A.shape[0])
     with warnings.catch_warnings():    # S is near-singular where constraints nearly repeat:
         warnings.simplefilter("ignore", umfpack.UmfpackWarning)   # the refinement answers it
         lu = umfpack.splu(S)
-    x, y = np.zeros(len(Dp)), np.zeros(A.shape[0])
-    for _ in range(sweeps):
-        ep, ed = rp - Dp * x - A.T @ y, rd - A @ x + Dd * y
-        dy = lu.solve(A @ (ep / Dp) - ed)
-        dx = (ep - A.T @ dy) / Dp
-        x, y = x + dx, y + dy
-        if np.abs(dx).max() <= 1e-14 * max(np.abs(x).max(), 1e-300):
-            break
+        for _ in range(sweeps):
+            ep, ed = rp - Dp * x - A.T @ y, rd - A @ x + Dd * y
+            dy = lu.solve(A @ (ep / Dp) - ed)
+            dx = (ep - A.T @ dy) / Dp
+            x, y = x + dx, y + dy
+            if np.abs(dx).max() <= 1e-14 * max(np.abs(x).max(), 1e-300):
+                break
     return x
 
 
