@@ -1,6 +1,6 @@
 """The summation-by-parts projection of jellywarp.sbp (method.pressure_rows = "sbp") checked on
 the cut cylinder's lattice: a gradient with the summation-by-parts property and the divergence
-its adjoint (issue 18, item 2). tools/sbp_step.py runs the step's cases.
+its adjoint (issue 18, item 2). The step's cases are `jellywarp report coupling`'s _sbp ones.
 
     python tools/near_wall_sbp.py check --grids 50,100,200 [--offset 0.37] [--interior compact]
     python tools/near_wall_sbp.py added-mass --grids 50,100,200,400 [--offset 0.37] [...]

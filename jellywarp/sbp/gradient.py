@@ -17,7 +17,7 @@ import numpy as np
 import scikits.umfpack as umfpack
 import scipy.sparse as sp
 
-from jellywarp.sbp.lattice import Lattice, eq2
+from jellywarp.sbp.lattice import Lattice, eq2, lattice_n0_lambda
 
 
 def pairs(g: Lattice, re=2.1, reach=2.1):
@@ -103,7 +103,7 @@ def sbp_gradient(g: Lattice, re=2.1, band=4.0, mu=0.1, nu=1.0, reach=3.1, min_vo
     d = np.linalg.norm(r, axis=1)
     w = eq2(d, re * h)                              # zero for pairs beyond r_e
     w_free = eq2(d, reach * h)
-    n0 = eq2(np.linalg.norm([[1, 0], [1, 1], [2, 0]], axis=1), re).dot([4, 4, 4])
+    n0, _ = lattice_n0_lambda(re)
     xi = (g.x - g.centre) / h                       # coordinates in spacings
     X = np.stack([np.ones(g.N), xi[:, 0], xi[:, 1]], 1)
     # every row the wall's term reaches is constrained (E's stencils reach 3 h, 5 h at most)

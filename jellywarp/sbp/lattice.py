@@ -15,6 +15,15 @@ def eq2(r, re):
     return np.where(s < 1, 2 - s * s, np.where(s < 2, (s - 2) ** 2, 0.0))
 
 
+def lattice_n0_lambda(re=2.1):
+    """n0 (eq. 3) and lambda (eq. 5, the lattice's sum w r^2 / sum w) of a uniform lattice of
+    unit spacing at r_e = ``re`` in spacings (its 12 neighbours within 2.1)."""
+    offsets = np.array([[1, 0], [1, 1], [2, 0]])
+    w = eq2(np.linalg.norm(offsets, axis=1), re)
+    n0 = w @ [4, 4, 4]
+    return n0, (w * (offsets ** 2).sum(1)) @ [4, 4, 4] / n0
+
+
 def segment_distance(p, a, b):
     """Distance from points p (P, 2) to the segments a-b (M, 2): (P, M)."""
     d = b - a
@@ -53,7 +62,6 @@ class Lattice:
         self.x, self.water = allx[water], water
         self.index = -np.ones(nx * ny, int)
         self.index[np.where(water)[0]] = np.arange(water.sum())
-        self.cell = np.where(water)[0]                  # each water node's lattice cell
         self.N = int(water.sum())
         self.dist = dist_all[water]                     # to the body's wall
         to_walls = [np.minimum(self.x[:, a] - self.lo[a], self.lo[a] + self.size[a]

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 import scikits.umfpack as umfpack
 
 from jellywarp.sbp.gradient import sbp_gradient
-from jellywarp.sbp.lattice import Lattice, eq2
+from jellywarp.sbp.lattice import Lattice, eq2, lattice_n0_lambda
 
 INTERIORS = ("compact", "wide")
 
@@ -32,10 +32,7 @@ def compact_laplacian(g: Lattice, I, J, r, ghosts, chi, re=2.1):
     ri = np.concatenate([I[close], J[close], gi])
     rj = np.concatenate([J[close], I[close], gj])
     dr = np.concatenate([np.linalg.norm(r[close], axis=1)] * 2 + [np.linalg.norm(go, axis=1)])
-    offs = np.array([[1, 0], [1, 1], [2, 0]])
-    w_lattice = eq2(np.linalg.norm(offs, axis=1), re)
-    n0 = w_lattice @ [4, 4, 4]
-    lam = (w_lattice * (offs ** 2).sum(1)) @ [4, 4, 4] / n0
+    n0, lam = lattice_n0_lambda(re)
     c = 4 * eq2(dr, re * g.h) / (lam * n0) * (1 - 0.5 * (chi[ri] + chi[rj]))
     c[ri == rj] = 0.0
     return sp.csr_matrix((np.concatenate([c, -c]), (np.concatenate([ri, ri]),
@@ -71,11 +68,12 @@ class Projection:
                                  shape=(m, g.N))
             half = sp.csr_matrix((np.full(2 * m, 0.5), (rows, np.r_[I, J])), shape=(m, g.N))
             Rm = jump - sp.diags(r[:, 0]) @ half @ self.Gx - sp.diags(r[:, 1]) @ half @ self.Gy
-            self.K = (self.Qx.T @ iv @ self.Qx + self.Qy.T @ iv @ self.Qy
-                      + stab * Rm.T @ sp.diags(w / w.sum() * g.N) @ Rm).tocsc()
-        pinned = self.K.tolil()          # K's null space is the constants: pin node 0
-        pinned[0, :] = 0
-        pinned[0, 0] = 1.0
+            self.K = (self.laplacian() + stab * Rm.T @ sp.diags(w / w.sum() * g.N) @ Rm).tocsc()
+        # K's null space is the constants: pin node 0 (its row the identity's)
+        keep = np.ones(g.N)
+        keep[0] = 0.0
+        pinned = (sp.diags(keep) @ self.K + sp.csr_matrix(([1.0], ([0], [0])), shape=self.K.shape))
+        pinned.eliminate_zeros()
         start = time.perf_counter()
         self.lu = umfpack.splu(pinned.tocsc())
         self.seconds["factor"] = time.perf_counter() - start
