@@ -89,16 +89,45 @@ def test_report_set_reaches_every_case(tmp_path, capsys):
     assert not bad.exists()
 
 
-def test_morison_fit_recovers_its_coefficients():
-    """A force made of Morison's two terms (C_d 2.09, C_i 1.45) and a little noise: the fit over
-    t >= 1 cycle gives them back to 1e-3."""
-    t = np.linspace(0.0, 3.0, 3001)
-    v = -2 * np.pi * np.cos(2 * np.pi * t) * 0.5
-    a = np.gradient(v, t)
+def _sine_records(steps_per_cycle: int, cycles=3, amplitude=0.0159, f=5.0):
+    """The records of y = -A sin(2 pi f t) as the code writes them: at t_n = n dt the step's
+    velocity (y(t_n) - y(t_n-1)) / dt; and the exact velocity and acceleration at t_n-1."""
+    dt = 1.0 / (f * steps_per_cycle)
+    t = dt * np.arange(cycles * steps_per_cycle + 1)
+    w = 2 * np.pi * f
+    y = -amplitude * np.sin(w * t)
+    v = np.diff(y) / dt
+    return t[1:], v, -w * amplitude * np.cos(w * t[:-1]), w * w * amplitude * np.sin(w * t[:-1])
+
+
+def test_morison_fit_of_a_pure_added_mass_has_no_drag():
+    """Potential flow: each step's impulse is the added mass times the change of the body's
+    velocity, F_n = -M_a (v_n - v_n-1) / dt. The fit gives C_d = 0 and C_i = M_a / (rho pi
+    D^2 / 4) to round-off at 80 steps a cycle (the oscillating scene's at 8 per D), where a
+    centred difference of v about t_n (the fit before stop 33) reads the half step's lag as a
+    drag of C_d +0.1."""
     rho, d = 1000.0, 0.02
-    f = -0.5 * rho * d * 2.09 * v * np.abs(v) - rho * np.pi * d * d / 4 * 1.45 * a
+    t, v, _, _ = _sine_records(80)
+    m_a = 1.45 * rho * np.pi * d * d / 4
+    f = np.r_[0.0, -m_a * np.diff(v) / np.diff(t)]
+    cd, ci = C.morison(t, v, f, rho, d, 0.2)
+    assert abs(cd) < 1e-9 and ci == pytest.approx(1.45, rel=1e-12)
+    keep = t >= 0.2
+    a = np.gradient(v, t)
+    basis = np.stack([-0.5 * rho * d * v * np.abs(v), -rho * np.pi * d * d / 4 * a], 1)
+    lagged = np.linalg.lstsq(basis[keep], f[keep], rcond=None)[0][0]
+    assert 0.05 < lagged < 0.2, lagged
+
+
+def test_morison_fit_recovers_its_coefficients():
+    """A force made of Morison's two terms (C_d 2.09, C_i 1.45) at the steps' starts, and a
+    little noise: the fit over t >= 1 cycle gives them back to 1e-3 (400 steps a cycle)."""
+    rho, d = 1000.0, 0.02
+    t, v, v_exact, a_exact = _sine_records(400)
+    f = (-0.5 * rho * d * 2.09 * v_exact * np.abs(v_exact)
+         - rho * np.pi * d * d / 4 * 1.45 * a_exact)
     f += 1e-4 * np.abs(f).max() * np.sin(37 * t)
-    cd, ci = C.morison(t, v, f, rho, d, 1.0)
+    cd, ci = C.morison(t, v, f, rho, d, 0.2)
     assert cd == pytest.approx(2.09, rel=1e-3) and ci == pytest.approx(1.45, rel=1e-3)
 
 

@@ -169,12 +169,20 @@ def _body_run(scenes, name: str, per_diameter: int, device: str, sets=()) -> tup
 
 def morison(t, v, force, rho: float, d: float, first: float) -> tuple:
     """C_d and C_i of Morison's F = -0.5 rho D C_d V|V| - rho (pi D^2/4) C_i dV/dt fitted by
-    least squares to the in-line force over t >= ``first`` (dV/dt by central differences of
-    the body's velocity)."""
-    a = np.gradient(v, t)
-    keep = t >= first
-    basis = np.stack([-0.5 * rho * d * v * np.abs(v), -rho * np.pi * d * d / 4 * a], axis=1)
-    (cd, ci), *_ = np.linalg.lstsq(basis[keep], force[keep], rcond=None)
+    least squares to the in-line force over t >= ``first``. Each record is a step's: its
+    velocity v_n the body's over the step (t_n-1, t_n), its force the step's impulse over dt,
+    which takes the water from the last step's velocity to this one's, so centred on t_n-1
+    (a pure added mass M records -M (v_n - v_n-1) / dt at t_n). The force is fitted with the
+    same pair's mean velocity (v_n + v_n-1) / 2 and its difference (v_n - v_n-1) / dt: both
+    centred on t_n-1, where a centred difference of v about t_n would pair the force with the
+    motion half a step later (a phase lag that shows as drag: +0.12 on C_d at 80 steps a
+    cycle)."""
+    t, v, force = (np.asarray(x, dtype=np.float64) for x in (t, v, force))
+    mean, accel = 0.5 * (v[1:] + v[:-1]), np.diff(v) / np.diff(t)
+    keep = t[1:] >= first
+    basis = np.stack([-0.5 * rho * d * mean * np.abs(mean), -rho * np.pi * d * d / 4 * accel],
+                     axis=1)
+    (cd, ci), *_ = np.linalg.lstsq(basis[keep], force[1:][keep], rcond=None)
     return float(cd), float(ci)
 
 
