@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from jellywarp.batch import Batch
+from jellywarp.body_scene import body_creature
 from jellywarp.kernels.layout import ACC_PRESSURE_X, ACC_VISCOUS_Y, FAILED, FAULT_SBP, RUNNING
 from jellywarp.records import COLUMN
 from jellywarp.reports import coupling_cases as C
@@ -69,8 +70,42 @@ def test_momentum_exchanged_exactly_in_a_periodic_box():
     assert float(w.acc.numpy()[0, ACC_PRESSURE_X]) == pytest.approx(held / dt, rel=1e-12)
 
 
+def _at_rest(sets, steps):
+    scene = load_scene(SCENES / "validation/cylinder_at_rest.toml",
+                       ["domain.resolution=[40,40]", *SBP, *sets])
+    batch = Batch(scene, [body_creature(scene, scene.time.dt, steps)], "cpu")
+    for _ in range(steps):
+        batch.step()
+    return scene, batch
+
+
+def test_a_held_body_in_a_still_column_feels_archimedes_and_the_water_stays_still():
+    """Gravity in the closed box, the cylinder held off the lattice's symmetry (10 per D):
+    after 20 steps the water is at rest (below 1e-10 m/s) and the wall's force is rho g A of
+    its polygon to 1e-10 (G, D and E are exact on the hydrostatic potential)."""
+    scene, batch = _at_rest(["body.position=[0.1013,0.1031]"], 20)
+    active = batch.bodies.active.numpy()[0, :batch.N] == 1
+    assert np.abs(batch.work.u_proj.numpy()[0, :batch.N][active]).max() < 1e-10
+    area = abs(C.strokes.rigid(C.rigid.contour_of(scene.body), 1.0).area)
+    force = float(batch.bodies.body.force_wall.numpy()[0])
+    assert force == pytest.approx(1000.0 * 9.81 * area, rel=1e-10)
+    # the pressure is the column's: rho g (y_c - y), its gradient rho g to round-off
+    phi = batch.work.p_next.numpy()[0, :batch.N][active]
+    slope = np.polyfit(batch.sbp.last[0].g.x[:, 1], phi, 1)[0]
+    assert slope == pytest.approx(-1000.0 * 9.81, rel=1e-10)
+
+
+def test_a_heavy_cylinder_starts_falling_at_its_buoyant_weight_over_its_whole_mass():
+    """Free, twice the water's density, from rest: the first step's velocity is
+    dt g (M - rho A) / (M + m_a), m_a the panel method's added mass in the box, within 2%
+    (measured -1.6%: a 64-gon at 10 per D)."""
+    scene, batch = _at_rest(["body.motion=free", "body.density_ratio=2"], 1)
+    mass = float(batch.bodies.body.mass.numpy()[0])
+    expected = scene.time.dt * -9.81 * (mass - mass / 2) / (mass + C.box_added_mass())
+    assert float(batch.bodies.body.v.numpy()[0]) == pytest.approx(expected, rel=0.02)
+
+
 @pytest.mark.parametrize("scene, sets, words", [
-    ("validation/cylinder_added_mass", ["fluid.body_force=[0,-9.81]"], "fluid.body_force"),
     ("validation/cylinder_added_mass", ["method.coupling=penalization"], "method.coupling"),
     ("validation/cylinder_added_mass", ["method.effective_radius=2.5"], "effective_radius"),
     ("aurelia_small", ["bell.drive=paper", "method.wall_viscosity=remap"], "bell.drive"),

@@ -70,6 +70,7 @@ STUDY = {
     "towed_re40_extrapolated": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "added_mass_sbp": ((50, 70, 100, 140, 200), (25, 50),
                        "order >= 1.5 (fitted over the grids), the finest grid the closest"),
+    "archimedes_sbp": ((25, 32, 40), (10,), "within 0.5% at every grid of 25 or more per D"),
     "coasting_sbp": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
     "divergence_cylinder_sbp": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
     "momentum_cylinder_sbp": ((50, 100), (25,), "drift <= 1% of the peak momentum"),

@@ -7,7 +7,11 @@ D_h the divergence's homogeneous part, d = E^T W n_y (a unit velocity along y), 
 E^T W (n . w) (the stroke's deformation velocity w at the Gauss points, its net flux taken
 out), U the body's velocity: prescribed, or free by the bordered system of the implicit drive,
 U = U* + (rho / M) d^T phi (U* the body's velocity plus dt / M times the viscous pairs' force),
-solved as phi = phi_a + U phi_b. The placement, the predictor, the move, the remap and the
+solved as phi = phi_a + U phi_b. Under a body force f_w along walled axes the hydrostatic
+pressure's potential dt f_w.x, on which G, D and E are exact, is taken out of u* before the
+solve and put back into P, the body's force and its drive (u** = u* - dt f_w - G phi'): the
+compact interior's blend is exact only on constants, so a still column stays still this way
+and not through K. The placement, the predictor, the move, the remap and the
 record stay the code's; eq. 9's right side is still computed for the divergence before the
 projection it records, and the divergence after is D u** of this projection."""
 
@@ -36,6 +40,9 @@ class SbpProjection:
         self.prescribed = (self.motion.prescribed.numpy() if self.motion is not None
                            else np.zeros(batch.B, int))
         self.velocity = self.motion.velocity.numpy() if self.motion is not None else None
+        self.gravity = (self.motion.gravity.numpy() if self.motion is not None
+                        else np.zeros(batch.B))
+        self.f_w = np.array([float(c) for c in batch.model.hydrostatic])   # walled body force
         self.last = [None] * batch.B        # each creature's last Projection (to inspect)
         self.failures = {}                  # creature -> why its operators were not built
         self.log = deque(maxlen=4096)       # the last steps' figures
@@ -72,7 +79,8 @@ class SbpProjection:
             try:
                 v_new, added, wall, acc[b, ACC_PRESSURE_X], residual[b] = self.project(
                     b, int(steps[b]), active[b], contours[b], u_star[b], float(dts[b]),
-                    float(mass[b]), float(v_old[b]) + dts[b] * force / mass[b], u_proj[b], p[b],
+                    float(mass[b]), float(v_old[b]) + dts[b] * (force / mass[b] + self.gravity[b]),
+                    u_proj[b], p[b],
                     div[b], force)
             except (ValueError, RuntimeError, np.linalg.LinAlgError) as error:
                 self.failures[int(b)] = str(error)      # this creature frozen, not the batch
@@ -107,7 +115,10 @@ class SbpProjection:
                     centre=centre if circle else None, periodic=grid.periodic)
         P = self.last[b] = Projection(g, interior=self.interior, mu=self.mu)
         rho = scene.fluid.density
-        us = u_star[:N][active]
+        # the hydrostatic potential dt f_w.(x - x_c), x_c the water's centroid in V
+        x_c = g.V @ g.x / g.V.sum()
+        phi_h = dt * (g.x - x_c) @ self.f_w
+        us = u_star[:N][active] - dt * self.f_w
         d = P.wall_flux(np.tile([0.0, 1.0], (len(g.q), 1)))
         shape = self.deformation(b, g, step, dt)
         d_shape = P.wall_flux(shape)
@@ -122,11 +133,12 @@ class SbpProjection:
             v_new = float(table[min(step, len(table) - 1)])
         else:
             r = rho / M
-            v_new = (u_body + r * d @ phi_a) / (1.0 - r * d @ phi_b)
+            v_new = (u_body + r * d @ (phi_a + phi_h)) / (1.0 - r * d @ phi_b)
         phi = phi_a + v_new * phi_b
         projected = us - P.gradient(phi)
         u_proj[:N][active] = projected
         u_proj[:N][~active] = (0.0, v_new)
+        phi = phi + phi_h
         p[:] = 0.0
         p[:N][active] = rho * phi / dt
         left = P.div_h(projected) + d * v_new + d_shape       # V D u** with the wall moving

@@ -184,9 +184,8 @@ def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
 
 def check_sbp(scene: Scene) -> None:
     """What method.pressure_rows = sbp (jellywarp.sbp) needs: the cut coupling, the implicit
-    drive with the wall's pressure force, eq. 2's base radius (its pairs are 2.1 spacings) and
-    no body force (the box walls' hydrostatic pressure is not yet in its rows); the body itself
-    the batch asks for."""
+    drive with the wall's pressure force and eq. 2's base radius (its pairs are 2.1 spacings);
+    the body itself the batch asks for."""
     m, name = scene.method, "method.pressure_rows = \"sbp\""
     if m.coupling != "cut":
         raise SceneError(f"{name} is a treatment beside a cut body: it needs method.coupling = "
@@ -197,9 +196,6 @@ def check_sbp(scene: Scene) -> None:
     if m.effective_radius != 2.1:
         raise SceneError(f"{name} builds its pairs at eq. 2's base radius of 2.1 spacings: "
                          f"method.effective_radius = {m.effective_radius:g} is not yet taken")
-    if any(f != 0 for f in scene.fluid.body_force):
-        raise SceneError(f"{name} does not yet carry the walls' hydrostatic pressure: "
-                         "fluid.body_force must be [0, 0]")
 
 
 def check_coupling(scene: Scene) -> None:
