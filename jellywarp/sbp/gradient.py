@@ -75,9 +75,12 @@ def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
     """[[Dp, A^T], [A, -Dd]] [x; y] = [rp; rd] (Dp > 0 diagonal, Dd >= 0 diagonal) through the
     Schur complement S = A Dp^-1 A^T + Dd + eps (SPD; eps regularises the constraints' rows,
     where Dd is 0), factored by UMFPACK, and refined against the unregularised system until it
-    stops improving."""
+    stops improving: until a sweep's relative change is not below half the last one's (the
+    bell's at 100 x 100 nodes: 1, 2e-5, 2e-8, 2e-11, 3e-13, then 2e-13 sweep after sweep, the
+    factorization's round-off) or falls below 1e-14."""
     S = (A @ sp.diags(1 / Dp) @ A.T + sp.diags(Dd + eps)).tocsc()
     x, y = np.zeros(len(Dp)), np.zeros(A.shape[0])
+    last = np.inf
     with warnings.catch_warnings():    # S is near-singular where constraints nearly repeat:
         warnings.simplefilter("ignore", umfpack.UmfpackWarning)   # the refinement answers it
         lu = umfpack.splu(S)
@@ -86,8 +89,10 @@ def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
             dy = lu.solve(A @ (ep / Dp) - ed)
             dx = (ep - A.T @ dy) / Dp
             x, y = x + dx, y + dy
-            if np.abs(dx).max() <= 1e-14 * max(np.abs(x).max(), 1e-300):
+            change = np.abs(dx).max() / max(np.abs(x).max(), 1e-300)
+            if change <= 1e-14 or change > 0.5 * last:
                 break
+            last = change
     return x
 
 
