@@ -71,6 +71,15 @@ def pair_matrix(C_i, C_j, values_i, values_j, slot, shape):
                            np.repeat(np.concatenate([k, k]), 3))), shape=shape)
 
 
+def factor(A):
+    """UMFPACK's LU of A (CSC), its own iterative refinement off (two steps by default, each a
+    matrix product and a solve: 4 times the solve's cost here); the callers refine or check
+    their residual themselves."""
+    lu = umfpack.splu(A)
+    lu.umf.control[umfpack.UMFPACK_IRSTEP] = 0
+    return lu
+
+
 def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
     """[[Dp, A^T], [A, -Dd]] [x; y] = [rp; rd] (Dp > 0 diagonal, Dd >= 0 diagonal) through the
     Schur complement S = A Dp^-1 A^T + Dd + eps (SPD; eps regularises the constraints' rows,
@@ -83,7 +92,7 @@ def saddle_solve(Dp, A, Dd, rp, rd, eps, sweeps=20):
     last = np.inf
     with warnings.catch_warnings():    # S is near-singular where constraints nearly repeat:
         warnings.simplefilter("ignore", umfpack.UmfpackWarning)   # the refinement answers it
-        lu = umfpack.splu(S)
+        lu = factor(S)
         for _ in range(sweeps):
             ep, ed = rp - Dp * x - A.T @ y, rd - A @ x + Dd * y
             dy = lu.solve(A @ (ep / Dp) - ed)

@@ -15,9 +15,8 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
-import scikits.umfpack as umfpack
 
-from jellywarp.sbp.gradient import sbp_gradient
+from jellywarp.sbp.gradient import factor, sbp_gradient
 from jellywarp.sbp.lattice import Lattice, eq2, lattice_n0_lambda
 
 INTERIORS = ("compact", "wide")
@@ -75,7 +74,7 @@ class Projection:
         pinned = (sp.diags(keep) @ self.K + sp.csr_matrix(([1.0], ([0], [0])), shape=self.K.shape))
         pinned.eliminate_zeros()
         start = time.perf_counter()
-        self.lu = umfpack.splu(pinned.tocsc())
+        self.lu = factor(pinned.tocsc())
         self.seconds["factor"] = time.perf_counter() - start
 
     def laplacian(self):
