@@ -110,6 +110,8 @@ def test_a_heavy_cylinder_starts_falling_at_its_buoyant_weight_over_its_whole_ma
     ("validation/cylinder_added_mass", ["method.effective_radius=2.5"], "effective_radius"),
     ("aurelia_small", ["bell.drive=paper", "method.wall_viscosity=remap"], "bell.drive"),
     ("aurelia_small", ["bell.pressure_force=reaction"], "bell.pressure_force"),
+    ("validation/cylinder_added_mass", ["body.position=[0.05,0.1]", "domain.resolution=[50,50]"],
+     "7.5 spacings with the SBP projection"),
 ])
 def test_scenes_it_cannot_take_are_refused_naming_the_key(scene, sets, words):
     with pytest.raises(SceneError) as err:

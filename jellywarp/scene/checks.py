@@ -168,18 +168,27 @@ def check_replay(scene: Scene) -> None:
 
 def check_fits(scene: Scene, points: np.ndarray, section: str = "bell") -> None:
     """The body's points (n, 2) in its frame, placed at its section's position ([bell] or
-    [body]), fit inside the box with the ghost layers to spare."""
+    [body]), fit inside the box with the ghost layers to spare (SBP_ROOM spacings with the SBP
+    projection)."""
     b, d = getattr(scene, section), scene.domain
     points = points + b.position
     h = node_spacing(scene)
-    room = ghost_layers(scene.method) * h
+    room, why = ghost_layers(scene.method) * h, ""
+    if scene.method.pressure_rows == "sbp":       # its least-squares rows must not reach a side
+        room, why = max(room, SBP_ROOM * h), f" ({SBP_ROOM:g} spacings with the SBP projection)"
     lo, hi = np.array(d.origin) + room, np.array(d.origin) + np.array(d.size) - room
     if np.any(points.min(axis=0) < lo) or np.any(points.max(axis=0) > hi):
         raise SceneError(f"{section}.position = {list(b.position)}: the {section} (x "
                          f"{points[:, 0].min():.4g}"
                          f" to {points[:, 0].max():.4g}, y {points[:, 1].min():.4g} to "
                          f"{points[:, 1].max():.4g} m) does not fit the box with {room:.3g} m to "
-                         "spare on each side")
+                         f"spare on each side{why}")
+
+
+# spacings a body keeps from the box's sides under method.pressure_rows = "sbp": the weights'
+# band of 4 h about the body and their pairs' reach of 3.1 h (jellywarp.sbp.gradient), and a
+# little more (E's stencils can widen the band)
+SBP_ROOM = 7.5
 
 
 def check_sbp(scene: Scene) -> None:
