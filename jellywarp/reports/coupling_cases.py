@@ -111,14 +111,18 @@ def momentum_bell(scenes, per_20cm: int, cycles: int = 5, device="cpu", sets=())
 def _momentum(case, batch, steps, per_diameter, h, start) -> dict:
     meter = MomentumBudget(batch)
     initial = meter.body()
-    drift, peak = 0.0, abs(initial)
+    drift, peak, in_volumes = 0.0, abs(initial), 0.0
     for _ in range(steps):
         meter.step()
         drift = max(drift, abs(sum(meter.totals.values())))
+        in_volumes = max(in_volumes, abs(meter.volume_drift))
         peak = max(peak, abs(meter.body()))
         if batch.state.status.numpy()[0] != 0:
             break
     shares = {f"share_{k}": v / peak for k, v in meter.totals.items()}
+    if meter.sbp is not None:     # the same counted in the SBP projection's volumes
+        shares["drift_in_volumes"] = in_volumes / peak
+        shares.update({f"volumes_{k}": v / peak for k, v in meter.volume_totals.items()})
     return _row(case, per_diameter, h, drift / peak, 0.0, drift / peak,
                 time.perf_counter() - start, unit="of peak m V", **shares)
 

@@ -9,6 +9,12 @@ water gains and what the body gains must sum to zero. One step is run phase by p
     switching   what the nodes entering or leaving the water (the body's moving cover) take in
                 or out with them
 
+Under method.pressure_rows = "sbp" the water is also counted in the SBP projection's own
+volumes V_i (jellywarp.sbp: the quadrature its projection conserves momentum in, their sum the
+water's exact area), rho sum_i V_i u_i, each step in that step's volumes: ``volume_totals``,
+the predictor's and the projection's shares in the step's volumes and ``transport`` (the remap
+and the switching nodes together: the next step's count of u less this one's of u**).
+
 Used by `jellywarp report coupling` and tools/momentum_budget.py."""
 
 import numpy as np
@@ -40,6 +46,12 @@ class MomentumBudget:
         self.mass = float(batch.bodies.body.mass.numpy()[0])
         self.in_water = getattr(batch.bodies, "in_water", False)
         self.totals = dict.fromkeys(SHARES, 0.0)
+        self.sbp = getattr(batch, "sbp", None)
+        self.volume_totals = dict(predictor=0.0, pressure_water=0.0, pressure_body=0.0,
+                                  transport=0.0)
+        self.volume_start = None         # water plus body at the first step, in its volumes
+        self.volume_drift = 0.0          # the latest step's, from the state at its start
+        self._last_projected = None      # the last step's u** in its volumes
 
     def active(self):
         """The water nodes (B, N): every node for a penalized body."""
@@ -77,6 +89,22 @@ class MomentumBudget:
 
         def after_predictor():
             seen["u_star"] = self.water(work.u_star.numpy(), before)
+            seen["u_star_field"] = work.u_star.numpy()[0, :b.N, 1].copy()
+
+        def after_solve():     # the SBP projection's volumes for this step's placement
+            volumes = self.sbp.last[0].g.V
+            rho, mask = b.model.rho, before[0] == 1
+            count = [rho * float(volumes @ field[mask]) for field in
+                     (b.state.u.numpy()[0, :b.N, 1], seen["u_star_field"],
+                      work.u_proj.numpy()[0, :b.N, 1])]
+            if self._last_projected is None:
+                self.volume_start = count[0] + p_body0
+            else:
+                self.volume_totals["transport"] += count[0] - self._last_projected
+            self.volume_drift = count[0] + p_body0 - self.volume_start
+            self.volume_totals["predictor"] += count[1] - count[0]
+            self.volume_totals["pressure_water"] += count[2] - count[1]
+            self._last_projected = count[2]
 
         def after_projection():
             seen["u_proj"] = work.u_proj.numpy().copy()
@@ -86,8 +114,12 @@ class MomentumBudget:
             seen["u_next"] = work.u_next.numpy().copy()
             seen["p_body"] = 0.0 if self.in_water else self.body()
 
-        step_reading(b, dict(predictor=after_predictor, projection=after_projection,
-                             remap=after_remap))
+        readers = dict(predictor=after_predictor, projection=after_projection, remap=after_remap)
+        if self.sbp is not None:
+            readers["solve"] = after_solve
+        step_reading(b, readers)
+        if self.sbp is not None:
+            self.volume_totals["pressure_body"] += seen["p_body"] - p_body0
         u_proj, after, u_next = seen["u_proj"], seen["after"], seen["u_next"]
         both = before * after
         w = self.water
