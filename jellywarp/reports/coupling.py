@@ -74,6 +74,7 @@ STUDY = {
     "coasting_sbp": ((0.1, 0.025, 0.00625), (0.1, 0.05), "V(2 s) / V1 within 2% whatever dt"),
     "divergence_cylinder_sbp": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
     "momentum_cylinder_sbp": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
+    "momentum_bell_sbp": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
     "oscillating_sbp": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
     "towed_re20_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "towed_re40_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
