@@ -10,8 +10,8 @@ U = U* + (rho / M) d^T phi (U* the body's velocity plus dt / M times the viscous
 solved as phi = phi_a + U phi_b. Under a body force f_w along walled axes the hydrostatic
 pressure's potential dt f_w.x, on which G, D and E are exact, is taken out of u* before the
 solve and put back into P, the body's force and its drive (u** = u* - dt f_w - G phi'): the
-compact interior's blend is exact only on constants, so a still column stays still this way
-and not through K. The placement, the predictor, the move, the remap and the
+box walls' folded pairs hold dP/dn = 0, so solved through K a uniform u* beside a held
+cylinder keeps half of itself (max |u**| = 0.50 |u*| at 12.5 and 25 per D). The placement, the predictor, the move, the remap and the
 record stay the code's; eq. 9's right side is still computed for the divergence before the
 projection it records, and the divergence after is D u** of this projection."""
 
