@@ -11,9 +11,10 @@ solved as phi = phi_a + U phi_b. Under a body force f_w along walled axes the hy
 pressure's potential dt f_w.x, on which G, D and E are exact, is taken out of u* before the
 solve and put back into P, the body's force and its drive (u** = u* - dt f_w - G phi'): the
 box walls' folded pairs hold dP/dn = 0, so solved through K a uniform u* beside a held
-cylinder keeps half of itself (max |u**| = 0.50 |u*| at 12.5 and 25 per D). The placement, the predictor, the move, the remap and the
-record stay the code's; eq. 9's right side is still computed for the divergence before the
-projection it records, and the divergence after is D u** of this projection."""
+cylinder keeps half of itself (max |u**| = 0.50 |u*| at 12.5 and 25 per D). The placement,
+the predictor, the move, the remap and the record stay the code's; eq. 9's right side is still
+computed for the divergence before the projection it records, and the divergence after is
+D u** of this projection."""
 
 from collections import deque
 
@@ -80,8 +81,7 @@ class SbpProjection:
                 v_new, added, wall, acc[b, ACC_PRESSURE_X], residual[b] = self.project(
                     b, int(steps[b]), active[b], contours[b], u_star[b], float(dts[b]),
                     float(mass[b]), float(v_old[b]) + dts[b] * (force / mass[b] + self.gravity[b]),
-                    u_proj[b], p[b],
-                    div[b], force)
+                    u_proj[b], p[b], div[b], force)
             except (ValueError, RuntimeError, np.linalg.LinAlgError) as error:
                 self.failures[int(b)] = str(error)      # this creature frozen, not the batch
                 status[b] = FAILED

@@ -14,8 +14,9 @@ from pathlib import Path
 from jellywarp.reports import coupling, coupling_cases as C
 name, case, grid = sys.argv[1:4]
 if len(sys.argv) > 4:
-    row = C.towed(Path("scenes"), int(grid), int(case.removeprefix("towed_re").removesuffix("_sbp")),
-                  device="cuda:0", sets=coupling.VARIANTS["_sbp"], widths=(float(sys.argv[4]),))
+    re = int(case.removeprefix("towed_re").removesuffix("_sbp"))
+    row = C.towed(Path("scenes"), int(grid), re, device="cuda:0", sets=coupling.VARIANTS["_sbp"],
+                  widths=(float(sys.argv[4]),))
 else:
     row = coupling.run_case(case, int(grid), "cuda:0")
 Path(os.environ["OUT"], f"{name}.json").write_text(json.dumps(row, default=float))
@@ -35,7 +36,8 @@ SBP = coupling.VARIANTS["_sbp"]
 out = {}
 for device in ("cpu", "cuda:0"):
     t = time.perf_counter()
-    batch = C._cylinder(Path("scenes/still_water.toml"), (50, 50), 0.01, 5, C.V0, SBP, device=device)
+    batch = C._cylinder(Path("scenes/still_water.toml"), (50, 50), 0.01, 5, C.V0, SBP,
+                        device=device)
     for _ in range(5):
         batch.step()
     struck = (batch.bodies.body.v.numpy().copy(), batch.state.u.numpy()[0].copy(),
@@ -47,8 +49,8 @@ for device in ("cpu", "cuda:0"):
         held.step()
     out[device] = (struck, float(np.abs(held.state.u.numpy()[0, :held.N]).max()),
                    float(held.bodies.body.force_wall.numpy()[0]))
-    print(device, "struck V", struck[0], "div near", max(struck[2]), "held: max |u|", out[device][1],
-          "force", out[device][2], f"{time.perf_counter() - t:.1f} s", flush=True)
+    print(device, "struck V", struck[0], "div near", max(struck[2]), "held: max |u|",
+          out[device][1], "force", out[device][2], f"{time.perf_counter() - t:.1f} s", flush=True)
 (a, ua, _), (b, ub, _) = out["cpu"][0], out["cuda:0"][0]
 print("struck: |V cuda - V cpu|", float(abs(a - b).max()), "max |u cuda - u cpu|",
       float(np.abs(ua - ub).max()), "of", float(np.abs(ua).max()))
@@ -61,7 +63,8 @@ keys=(--set fluid.viscosity=1e-4 --set method.projection=reflect --set method.in
       --set method.remap=mls2_increment --set method.wall_viscosity=extrapolated)
 echo "== the bell's step on cuda:0, 100 x 100: closed gradient, then SBP"
 timeout 120 python3 -m jellywarp benchmark --scene scenes/aurelia.toml --device cuda:0 --sizes 100 \
-  "${keys[@]}" --set method.wall_gradient=closed 2>&1 | grep -v "^Module" | tee $OUT/bench_closed.log
+  "${keys[@]}" --set method.wall_gradient=closed 2>&1 | grep -v "^Module" \
+  | tee $OUT/bench_closed.log
 timeout 200 python3 -m jellywarp benchmark --scene scenes/aurelia.toml --device cuda:0 --sizes 100 \
   "${keys[@]}" --set method.pressure_rows=sbp 2>&1 | grep -v "^Module" | tee $OUT/bench_sbp.log
 wait
