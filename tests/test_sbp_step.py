@@ -140,3 +140,26 @@ def test_a_creature_whose_operators_cannot_be_built_fails_alone():
     assert "too few water nodes" in CreatureView(batch, 1).fault_message()
     batch.step()
     assert batch.state.step_count.numpy().tolist() == [2, 0]   # frozen in its first step
+
+
+def test_momentum_budget_in_the_projections_volumes():
+    """The momentum report's count in the SBP volumes: with no viscous force on the wall the
+    projection's share on the water and the body's cancel to round-off each step, and the
+    shares add up to the drift counted from the state."""
+    from jellywarp.reports.momentum import MomentumBudget
+    sets = ["domain.size=[0.2,0.4]", "domain.periodic=[true,true]", "method.pressure_rows=sbp",
+            "method.inactive_band=0.01"]
+    batch = C._cylinder(SCENES / "still_water.toml", (25, 50), 0.04, 4, C.V0, sets,
+                        centre=(0.1, 0.1))
+    meter = MomentumBudget(batch)
+    peak = meter.body()
+    for _ in range(3):
+        meter.step()
+    v = dict(meter.volume_totals)
+    assert abs(v["pressure_water"]) > 0.1 * peak
+    assert abs(v["pressure_water"] + v["pressure_body"]) < 1e-10 * peak
+    # the next step counts the state at its start: the three steps' shares and the third's
+    # transport, which it adds
+    meter.step()
+    transport = meter.volume_totals["transport"] - v["transport"]
+    assert meter.volume_drift == pytest.approx(sum(v.values()) + transport, abs=1e-12 * peak)
