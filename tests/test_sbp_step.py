@@ -163,3 +163,10 @@ def test_momentum_budget_in_the_projections_volumes():
     meter.step()
     transport = meter.volume_totals["transport"] - v["transport"]
     assert meter.volume_drift == pytest.approx(sum(v.values()) + transport, abs=1e-12 * peak)
+
+
+def test_oscillating_cylinder_at_a_coarse_grid():
+    """cylinder_oscillating at 4 nodes per diameter through SBP (seconds): Morison's C_d and
+    C_i within 10% of Dutsch et al.'s (measured 2.025, -3.1%; 1.537, +6.0%)."""
+    row = C.oscillating(SCENES, 4, sets=SBP)
+    assert abs(row["value"] / 2.09 - 1) < 0.1 and abs(row["ci"] / 1.45 - 1) < 0.1
