@@ -75,7 +75,8 @@ STUDY = {
     "divergence_cylinder_sbp": ((50, 100), (25,), "max|div u**| h / U <= 0.02"),
     "momentum_cylinder_sbp": ((50, 100), (25,), "drift <= 1% of the peak momentum"),
     "momentum_bell_sbp": ((50, 75), (25,), "drift <= 1% of the peak momentum (5 cycles)"),
-    "oscillating_sbp": ((8, 12, 16), (4,), "C_d and C_i within 3% on the two finest grids"),
+    "oscillating_sbp": ((8, 12, 16, 24, 32), (4,),
+                        "C_d and C_i within 3% on the two finest grids"),
     "towed_re20_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
     "towed_re40_sbp": ((8, 12, 16), (4,), "C_d within 3% on the two finest grids"),
 }
