@@ -104,7 +104,7 @@ def test_morison_fit_of_a_pure_added_mass_has_no_drag():
     """Potential flow: each step's impulse is the added mass times the change of the body's
     velocity, F_n = -M_a (v_n - v_n-1) / dt. The fit gives C_d = 0 and C_i = M_a / (rho pi
     D^2 / 4) to round-off at 80 steps a cycle (the oscillating scene's at 8 per D), where a
-    centred difference of v about t_n (the fit before stop 33) reads the half step's lag as a
+    centred difference of v about t_n (the earlier fit) reads the half step's lag as a
     drag of C_d +0.1."""
     rho, d = 1000.0, 0.02
     t, v, _, _ = _sine_records(80)

@@ -89,9 +89,9 @@ def test_a_held_body_in_a_still_column_feels_archimedes_and_the_water_stays_stil
     area = abs(C.strokes.rigid(C.rigid.contour_of(scene.body), 1.0).area)
     force = float(batch.bodies.body.force_wall.numpy()[0])
     assert force == pytest.approx(1000.0 * 9.81 * area, rel=1e-10)
-    # the pressure is the column's: rho g (y_c - y), its gradient rho g to round-off
-    phi = batch.work.p_next.numpy()[0, :batch.N][active]
-    slope = np.polyfit(batch.sbp.last[0].g.x[:, 1], phi, 1)[0]
+    # the pressure is the column's, rho g (y_c - y): its slope -rho g to round-off
+    p = batch.work.p_next.numpy()[0, :batch.N][active]
+    slope = np.polyfit(batch.sbp.last[0].g.x[:, 1], p, 1)[0]
     assert slope == pytest.approx(-1000.0 * 9.81, rel=1e-10)
 
 
