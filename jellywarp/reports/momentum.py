@@ -85,17 +85,18 @@ class MomentumBudget:
         work = b.work
         before = self.active()
         p_body0 = 0.0 if self.in_water else self.body()
-        u0 = self.water(b.state.u.numpy(), before)
+        u_start = b.state.u.numpy().copy()
+        u0 = self.water(u_start, before)
 
         def after_predictor():
-            seen["u_star"] = self.water(work.u_star.numpy(), before)
-            seen["u_star_field"] = work.u_star.numpy()[0, :b.N, 1].copy()
+            seen["u_star_field"] = work.u_star.numpy().copy()
+            seen["u_star"] = self.water(seen["u_star_field"], before)
 
         def after_solve():     # the SBP projection's volumes for this step's placement
             volumes = self.sbp.last[0].g.V
             rho, mask = b.model.rho, before[0] == 1
             count = [rho * float(volumes @ field[mask]) for field in
-                     (b.state.u.numpy()[0, :b.N, 1], seen["u_star_field"],
+                     (u_start[0, :b.N, 1], seen["u_star_field"][0, :b.N, 1],
                       work.u_proj.numpy()[0, :b.N, 1])]
             if self._last_projected is None:
                 self.volume_start = count[0] + p_body0

@@ -146,7 +146,7 @@ class SbpProjection:
         div[:N][active] = left / g.V
         near = g.dist < 2 * g.h
         wall = rho / dt * d @ phi
-        wall_x = rho / dt * (g.w * g.nq[:, 0]) @ (g.E @ phi)    # the body is held along x
+        wall_x = rho / dt * P.wall_flux(np.tile([1.0, 0.0], (len(g.q), 1))) @ phi   # held in x
         self.log.append(dict(creature=int(b), step=step, v=v_new, h=g.h, dt=dt,
                              div_near=float(np.abs(div[:N][active][near]).max()),
                              div_far=float(np.abs(div[:N][active][~near]).max()),
